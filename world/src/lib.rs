@@ -1,1 +1,53 @@
-//! placeholder
+//! Multi-agent particle worlds for ATOC: MPE physics (openai `multiagent/core.py` constants and
+//! integration order, soft contacts), uniform-grid neighbour search, and the paper's three
+//! scenarios with f32 agent-centric observations, teams, observable fields and metrics.
+//!
+//! Physics per step: `F_i = accel_i * clip(a_i, -1, 1)` plus soft contact forces
+//! `F_a = contact_force * (p_a - p_b)/d * k ln(1 + e^{-(d - r_a - r_b)/k}) = -F_b` (pairs farther
+//! than `r_a + r_b + 20k` are skipped); then `v <- v (1 - damping) + F/m dt`, `|v|` clipped to
+//! `max_speed`, `p <- p + v dt`. Rewards and observations are computed on the new state.
+//!
+//! Observation layouts: [`navigation`](crate::config::NavigationConfig) (32 at the defaults),
+//! pushball (48), predator_prey (40); each module's documentation gives the exact order.
+//! In short, every observation starts `[vx, vy, px, py]`, then blocks of nearest entities
+//! (nearest first, ties by lower index) as `[dx, dy, dvx, dvy]` relative to the observer
+//! (landmarks in predator_prey as `[dx, dy]`), zero-padded when fewer exist.
+//!
+//! - navigation: own vel, pos; 3 nearest agents; 4 nearest landmarks (`dv = -v`).
+//! - pushball: own vel, pos; ball; at most 10 nearest agents within 1.0.
+//! - predator_prey: own vel, pos; 5 nearest predators; 3 nearest prey; 2 nearest landmarks.
+//!
+//! Episode metrics (`EpisodeSummary::metrics`, by name):
+//! - navigation: `mean_reward` (over agents and steps), `collisions` (contact onsets between agent
+//!   pairs: a pair that touches, `d < r_a + r_b`, after a step and did not before it),
+//!   `occupied_pct` (percentage of landmarks with an agent centre within `occupy_radius` = 0.1 at
+//!   the end).
+//! - pushball: `score` (`1 - mean_t(d_t) / d_0`, `d_t` the ball–origin distance after step t),
+//!   `final_distance`.
+//! - predator_prey: `predator_score`, `prey_score` (mean over the team's agents of the episode's
+//!   summed reward), `catches` (predator–prey contact onsets), `contact_steps` (touching
+//!   predator–prey pairs summed over steps).
+//!
+//! Determinism: env `e` of a `VecWorld` seeded `s` draws from ChaCha8 seeded `s`, stream `e`;
+//! randomness is used only when an episode starts, and the same seed gives a bit-identical
+//! trajectory.
+
+pub mod config;
+pub mod grid;
+mod navigation;
+pub mod physics;
+pub mod predator_prey;
+mod pushball;
+mod scenario;
+mod svg;
+mod vec_world;
+mod world;
+
+pub use config::{
+    ConfigError, NavigationConfig, PhysicsConfig, PredatorPreyConfig, PushballConfig, ScenarioConfig,
+};
+pub use nalgebra::Vector2;
+pub use vec_world::{VecStep, VecWorld};
+pub use world::{
+    ActionError, Entity, EnvStep, EpisodeSummary, Neighbour, PlaceError, TeamSpec, World,
+};

@@ -1,0 +1,130 @@
+//! MPE particle physics (openai `multiagent/core.py`): soft contacts and damped integration.
+
+use nalgebra::Vector2;
+
+use crate::config::PhysicsConfig;
+
+pub(crate) type V2 = Vector2<f32>;
+
+/// Pairs farther apart than `r_a + r_b + CUTOFF_MARGINS * contact_margin` exert no force: the
+/// soft penetration there is below `k * e^-20`, i.e. under 1e-11 of the contact force.
+pub const CUTOFF_MARGINS: f32 = 20.0;
+
+/// All entities of one env as struct-of-arrays. Entities `0..n_agents` act, entities
+/// `0..n_movable` integrate, the rest are static.
+#[derive(Debug, Clone, Default)]
+pub struct Bodies {
+    pub pos: Vec<V2>,
+    pub vel: Vec<V2>,
+    pub force: Vec<V2>,
+    pub radius: Vec<f32>,
+    pub inv_mass: Vec<f32>,
+    pub accel: Vec<f32>,
+    /// `f32::INFINITY` where there is no limit.
+    pub max_speed: Vec<f32>,
+    pub n_agents: usize,
+    pub n_movable: usize,
+}
+
+impl Bodies {
+    pub fn clear(&mut self) {
+        self.pos.clear();
+        self.vel.clear();
+        self.force.clear();
+        self.radius.clear();
+        self.inv_mass.clear();
+        self.accel.clear();
+        self.max_speed.clear();
+        self.n_agents = 0;
+        self.n_movable = 0;
+    }
+
+    /// Appends an entity at rest; `mass = None` makes it static.
+    pub fn push(&mut self, pos: V2, radius: f32, mass: Option<f32>, accel: f32, max_speed: Option<f32>) {
+        self.pos.push(pos);
+        self.vel.push(V2::zeros());
+        self.force.push(V2::zeros());
+        self.radius.push(radius);
+        self.inv_mass.push(mass.map_or(0.0, |m| 1.0 / m));
+        self.accel.push(accel);
+        self.max_speed.push(max_speed.unwrap_or(f32::INFINITY));
+    }
+
+    pub fn len(&self) -> usize {
+        self.pos.len()
+    }
+}
+
+/// `ln(1 + e^x)`; exact in f32 beyond |x| = 20 where the correction is below an ulp.
+#[inline]
+pub fn softplus(x: f32) -> f32 {
+    if x > 20.0 {
+        x
+    } else if x < -20.0 {
+        x.exp()
+    } else {
+        x.exp().ln_1p()
+    }
+}
+
+/// The MPE soft contact force on entity a from entity b (b gets the opposite), or `None` when
+/// they are beyond the cutoff: `F_a = contact_force * (p_a - p_b)/d * k ln(1 + e^{-(d - r_a - r_b)/k})`.
+/// Coincident centres (d = 0, where MPE divides by zero) push a along +x.
+#[inline]
+pub fn contact_force(phys: &PhysicsConfig, pa: V2, pb: V2, ra: f32, rb: f32) -> Option<V2> {
+    let delta = pa - pb;
+    let d2 = delta.x * delta.x + delta.y * delta.y;
+    let dmin = ra + rb;
+    let k = phys.contact_margin;
+    let cutoff = dmin + CUTOFF_MARGINS * k;
+    if d2 > cutoff * cutoff {
+        return None;
+    }
+    let d = d2.sqrt();
+    let pen = k * softplus(-(d - dmin) / k);
+    let dir = if d > 0.0 { delta / d } else { V2::new(1.0, 0.0) };
+    Some(dir * (phys.contact_force * pen))
+}
+
+/// Sets agent forces from actions already clipped to [-1, 1]: `F_i = accel_i * a_i`.
+pub fn apply_actions(bodies: &mut Bodies, actions: impl Iterator<Item = V2>) {
+    for (i, a) in actions.enumerate().take(bodies.n_agents) {
+        bodies.force[i] = a * bodies.accel[i];
+    }
+    for f in &mut bodies.force[bodies.n_agents..] {
+        *f = V2::zeros();
+    }
+}
+
+/// Adds the contact force of the pair (a, b) to both (static entities ignore theirs).
+#[inline]
+pub fn add_contact(phys: &PhysicsConfig, bodies: &mut Bodies, a: usize, b: usize) {
+    if let Some(f) = contact_force(
+        phys,
+        bodies.pos[a],
+        bodies.pos[b],
+        bodies.radius[a],
+        bodies.radius[b],
+    ) {
+        bodies.force[a] += f;
+        bodies.force[b] -= f;
+    }
+}
+
+/// One MPE integration step of every movable entity:
+/// `v <- v (1 - damping) + F/m dt`, clip `|v|` to `max_speed`, `p <- p + v dt`.
+pub fn integrate(phys: &PhysicsConfig, bodies: &mut Bodies) {
+    let keep = 1.0 - phys.damping;
+    for i in 0..bodies.n_movable {
+        let mut v = bodies.vel[i] * keep + bodies.force[i] * (bodies.inv_mass[i] * phys.dt);
+        let max = bodies.max_speed[i];
+        if max.is_finite() {
+            let s = (v.x * v.x + v.y * v.y).sqrt();
+            if s > max {
+                v *= max / s;
+            }
+        }
+        bodies.vel[i] = v;
+        bodies.pos[i] += v * phys.dt;
+    }
+}
