@@ -5,6 +5,11 @@ use std::time::Duration;
 
 use atoc_world::{NavigationConfig, ScenarioConfig, VecStep, VecWorld};
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Distinct action sets cycled through while timing.
+const ACTION_SETS: usize = 64;
 
 /// Navigation at N agents and N landmarks in an arena grown to keep the paper's density
 /// (50 agents in [-1, 1]^2), so the per-agent cost shows how the step scales with N.
@@ -34,16 +39,27 @@ fn bench(c: &mut Criterion) {
     for (name, size, cfg, n_envs) in cases {
         let mut world = VecWorld::new(&cfg, n_envs, 1).unwrap();
         let agents: usize = world.teams().iter().map(|t| t.n_agents).sum();
-        // Fixed varied actions: agents keep moving, meet, collide and episodes reset.
-        let actions: Vec<Vec<f32>> = world
-            .teams()
-            .iter()
-            .map(|t| (0..n_envs * t.n_agents * 2).map(|i| ((i * 37 % 19) as f32 / 9.0) - 1.0).collect())
+        // Actions as an exploring policy makes them (uniform in [-1, 1] each step, as OU noise
+        // around an untrained policy): agents random-walk, meet and collide, episodes reset.
+        // A fixed table of action sets is cycled so no random numbers are drawn while timing.
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let table: Vec<Vec<Vec<f32>>> = (0..ACTION_SETS)
+            .map(|_| {
+                world
+                    .teams()
+                    .iter()
+                    .map(|t| (0..n_envs * t.n_agents * 2).map(|_| rng.random_range(-1.0..=1.0)).collect())
+                    .collect()
+            })
             .collect();
         let mut out = VecStep::default();
+        let mut k = 0;
         g.throughput(Throughput::Elements((agents * n_envs) as u64));
         g.bench_function(BenchmarkId::new(name, size), |b| {
-            b.iter(|| world.step_into(&actions, &mut out).unwrap())
+            b.iter(|| {
+                k = (k + 1) % ACTION_SETS;
+                world.step_into(&table[k], &mut out).unwrap()
+            })
         });
     }
     g.finish();

@@ -9,13 +9,16 @@ use nalgebra::Vector2;
 type V2 = Vector2<f32>;
 
 /// Average points per cell the cell size aims for (when the caller's minimum allows).
-const POINTS_PER_CELL: f32 = 2.0;
+const POINTS_PER_CELL: f32 = 1.0;
 
 /// Points bucketed by cell; point data is copied in cell order for cache-friendly scans.
 #[derive(Debug, Clone, Default)]
 pub struct Grid {
     x0: f32,
     y0: f32,
+    /// Far corner of the grid's extent (covers every point).
+    x1: f32,
+    y1: f32,
     cell: f32,
     inv_cell: f32,
     nx: usize,
@@ -67,12 +70,16 @@ impl Grid {
         self.inv_cell = 1.0 / cell;
         self.nx = ((w * self.inv_cell) as usize + 1).min(max_dim as usize + 1);
         self.ny = ((h * self.inv_cell) as usize + 1).min(max_dim as usize + 1);
+        self.x1 = (lo.x + self.nx as f32 * cell).max(hi.x);
+        self.y1 = (lo.y + self.ny as f32 * cell).max(hi.y);
         self.fill(pos);
     }
 
     fn set_empty(&mut self, min_cell: f32) {
         self.x0 = 0.0;
         self.y0 = 0.0;
+        self.x1 = 0.0;
+        self.y1 = 0.0;
         self.cell = min_cell.max(f32::MIN_POSITIVE);
         self.inv_cell = 1.0 / self.cell;
         self.nx = 1;
@@ -113,14 +120,16 @@ impl Grid {
         self.start[0] = 0;
     }
 
+    // `as usize` truncates toward zero and saturates (negatives and NaN to 0), which equals
+    // floor-then-clamp here without a libm call.
+    #[inline]
     fn col(&self, x: f32) -> usize {
-        let c = ((x - self.x0) * self.inv_cell).floor();
-        c.clamp(0.0, (self.nx - 1) as f32) as usize
+        (((x - self.x0) * self.inv_cell) as usize).min(self.nx - 1)
     }
 
+    #[inline]
     fn row(&self, y: f32) -> usize {
-        let r = ((y - self.y0) * self.inv_cell).floor();
-        r.clamp(0.0, (self.ny - 1) as f32) as usize
+        (((y - self.y0) * self.inv_cell) as usize).min(self.ny - 1)
     }
 
     fn cell_index(&self, x: f32, y: f32) -> usize {
@@ -153,7 +162,7 @@ impl Grid {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn scan(&self, from: u32, to: u32, q: V2, mut f: impl FnMut(u32, f32)) {
         for s in from as usize..to as usize {
             let dx = self.px[s] - q.x;
@@ -169,42 +178,105 @@ impl Grid {
         if self.is_empty() || best.cap == 0 {
             return;
         }
+        // Up to 5 nearest (the paper's settings use 2 to 5, and 10 in pushball) are selected
+        // branch-free, with exact sizes so the compiler keeps the k keys in registers.
+        match best.cap {
+            1 => self.knn_small::<1>(q, max_d2, exclude, best),
+            2 => self.knn_small::<2>(q, max_d2, exclude, best),
+            3 => self.knn_small::<3>(q, max_d2, exclude, best),
+            4 => self.knn_small::<4>(q, max_d2, exclude, best),
+            5 => self.knn_small::<5>(q, max_d2, exclude, best),
+            // Longer chains cost more than the branches they save.
+            _ => self.knn_with(q, max_d2, exclude, best),
+        }
+    }
+
+    fn knn_small<const K: usize>(&self, q: V2, max_d2: f32, exclude: u32, best: &mut KBest) {
+        let mut small = SmallSelect::<K>::new(best.cap);
+        self.knn_with(q, max_d2, exclude, &mut small);
+        small.write_to(best);
+    }
+
+    fn knn_with(&self, q: V2, max_d2: f32, exclude: u32, sel: &mut impl Select) {
         let (cx, cy) = (self.col(q.x) as isize, self.row(q.y) as isize);
-        let (nx, ny) = (self.nx as isize, self.ny as isize);
         let slack = self.slack(q);
-        let mut ring = 0isize;
+        let mut offer = |i: u32, d2: f32| sel.offer(d2, i, i != exclude && d2 <= max_d2);
+        // Rings 0 and 1 at once: three contiguous row spans.
+        self.visit_block(cx, cy, 1, q, &mut offer);
+        let mut ring = 1isize;
         loop {
-            self.visit_ring(cx, cy, ring, q, &mut |i: u32, d2: f32| {
-                if i != exclude && d2 <= max_d2 {
-                    best.offer(d2, i);
-                }
-            });
-            let (x_lo, x_hi) = (cx - ring, cx + ring);
-            let (y_lo, y_hi) = (cy - ring, cy + ring);
-            // Lower bound on the distance of any point in a cell not yet visited.
-            let mut bound = f32::INFINITY;
-            if x_lo > 0 {
-                bound = bound.min(q.x - (self.x0 + x_lo as f32 * self.cell));
-            }
-            if x_hi < nx - 1 {
-                bound = bound.min(self.x0 + (x_hi + 1) as f32 * self.cell - q.x);
-            }
-            if y_lo > 0 {
-                bound = bound.min(q.y - (self.y0 + y_lo as f32 * self.cell));
-            }
-            if y_hi < ny - 1 {
-                bound = bound.min(self.y0 + (y_hi + 1) as f32 * self.cell - q.y);
-            }
-            if bound == f32::INFINITY {
-                return;
-            }
-            let b = (bound - slack).max(0.0);
-            let b2 = b * b;
-            if max_d2 < b2 || (best.is_full() && best.worst_d2() < b2) {
+            let b2 = self.unvisited_d2(q, cx, cy, ring, slack);
+            if b2 == f32::INFINITY || max_d2 < b2 || sel.worst_d2() < b2 {
                 return;
             }
             ring += 1;
+            self.visit_ring(cx, cy, ring, q, &mut |i: u32, d2: f32| {
+                sel.offer(d2, i, i != exclude && d2 <= max_d2)
+            });
         }
+    }
+
+    /// Visits every cell within Chebyshev distance `ring` of cell `(cx, cy)`, row by row.
+    #[inline(always)]
+    fn visit_block(&self, cx: isize, cy: isize, ring: isize, q: V2, f: &mut impl FnMut(u32, f32)) {
+        let (nx, ny) = (self.nx as isize, self.ny as isize);
+        let (x_lo, x_hi) = ((cx - ring).max(0) as usize, (cx + ring).min(nx - 1) as usize);
+        for y in (cy - ring).max(0)..=(cy + ring).min(ny - 1) {
+            self.visit_span(y as usize * self.nx, x_lo, x_hi, q, f);
+        }
+    }
+
+    /// Lower bound on the squared distance from `q` to any point in a cell outside the block of
+    /// rings `0..=ring` around `(cx, cy)` (infinite when the block covers the grid): the nearest
+    /// of the up to four strips of the grid left, right, below and above the block.
+    #[inline(always)]
+    fn unvisited_d2(&self, q: V2, cx: isize, cy: isize, ring: isize, slack: f32) -> f32 {
+        let (nx, ny) = (self.nx as isize, self.ny as isize);
+        let (x_lo, x_hi) = ((cx - ring).max(0), (cx + ring).min(nx - 1));
+        let (y_lo, y_hi) = ((cy - ring).max(0), (cy + ring).min(ny - 1));
+        let inside = q.x >= self.x0 && q.x <= self.x1 && q.y >= self.y0 && q.y <= self.y1;
+        if inside {
+            // The nearest strip is straight across the nearest block side that is not a grid edge.
+            let mut b = f32::INFINITY;
+            if x_lo > 0 {
+                b = b.min(q.x - (self.x0 + x_lo as f32 * self.cell));
+            }
+            if x_hi < nx - 1 {
+                b = b.min(self.x0 + (x_hi + 1) as f32 * self.cell - q.x);
+            }
+            if y_lo > 0 {
+                b = b.min(q.y - (self.y0 + y_lo as f32 * self.cell));
+            }
+            if y_hi < ny - 1 {
+                b = b.min(self.y0 + (y_hi + 1) as f32 * self.cell - q.y);
+            }
+            let b = (b - slack).max(0.0);
+            return b * b;
+        }
+        let bx0 = self.x0 + x_lo as f32 * self.cell;
+        let bx1 = self.x0 + (x_hi + 1) as f32 * self.cell;
+        let by0 = self.y0 + y_lo as f32 * self.cell;
+        let by1 = self.y0 + (y_hi + 1) as f32 * self.cell;
+        let (gx0, gx1, gy0, gy1) = (self.x0, self.x1, self.y0, self.y1);
+        let rect = |xa: f32, xb: f32, ya: f32, yb: f32| {
+            let dx = ((xa - q.x).max(q.x - xb).max(0.0) - slack).max(0.0);
+            let dy = ((ya - q.y).max(q.y - yb).max(0.0) - slack).max(0.0);
+            dx * dx + dy * dy
+        };
+        let mut b2 = f32::INFINITY;
+        if x_lo > 0 {
+            b2 = b2.min(rect(gx0, bx0, gy0, gy1));
+        }
+        if x_hi < nx - 1 {
+            b2 = b2.min(rect(bx1, gx1, gy0, gy1));
+        }
+        if y_lo > 0 {
+            b2 = b2.min(rect(gx0, gx1, gy0, by0));
+        }
+        if y_hi < ny - 1 {
+            b2 = b2.min(rect(gx0, gx1, by1, gy1));
+        }
+        b2
     }
 
     /// Visits the cells at Chebyshev distance exactly `ring` from cell `(cx, cy)`.
@@ -227,10 +299,16 @@ impl Grid {
         }
     }
 
-    #[inline]
+    #[inline(always)]
     fn visit_span(&self, base: usize, c0: usize, c1: usize, q: V2, f: &mut impl FnMut(u32, f32)) {
         self.scan(self.start[base + c0], self.start[base + c1 + 1], q, f);
     }
+}
+
+/// Strict `(squared distance, index)` order; distances are never NaN.
+#[inline(always)]
+fn before(a: (f32, u32), b: (f32, u32)) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
 }
 
 fn bounds(pos: &[V2]) -> (V2, V2) {
@@ -243,6 +321,80 @@ fn bounds(pos: &[V2]) -> (V2, V2) {
         hi.y = hi.y.max(p.y);
     }
     (lo, hi)
+}
+
+/// A running k-smallest selection over `(squared distance, index)`.
+trait Select {
+    /// Offers a candidate; `ok = false` offers nothing (kept as data, not a branch).
+    fn offer(&mut self, d2: f32, i: u32, ok: bool);
+    /// Squared distance of the k-th best so far; infinite until k are held.
+    fn worst_d2(&self) -> f32;
+}
+
+/// Candidates packed as `d2 bits << 32 | index`: for d2 >= 0 the integer order is the
+/// `(d2, index)` order, so a sorted insert is a chain of branch-free min/max. Nearest-neighbour
+/// scans otherwise spend most of their time on mispredicted compares.
+struct SmallSelect<const K: usize> {
+    /// Slots asked for (`<= K`).
+    k: usize,
+    keys: [u64; K],
+}
+
+impl<const K: usize> SmallSelect<K> {
+    fn new(k: usize) -> Self {
+        Self {
+            k,
+            keys: [u64::MAX; K],
+        }
+    }
+
+    fn write_to(&self, best: &mut KBest) {
+        for &key in self.keys[..self.k].iter().take_while(|&&k| k != u64::MAX) {
+            best.items.push((f32::from_bits((key >> 32) as u32), key as u32));
+        }
+    }
+}
+
+impl<const K: usize> Select for SmallSelect<K> {
+    #[inline(always)]
+    fn offer(&mut self, d2: f32, i: u32, ok: bool) {
+        let key = ((d2.to_bits() as u64) << 32) | i as u64;
+        let mut c = if ok { key } else { u64::MAX };
+        // All K slots (a fixed, unrolled chain): they hold the K smallest, of which only the
+        // first k are read.
+        for slot in &mut self.keys {
+            let lo = (*slot).min(c);
+            c = (*slot).max(c);
+            *slot = lo;
+        }
+    }
+
+    #[inline(always)]
+    fn worst_d2(&self) -> f32 {
+        let w = self.keys[self.k - 1];
+        if w == u64::MAX {
+            f32::INFINITY
+        } else {
+            f32::from_bits((w >> 32) as u32)
+        }
+    }
+}
+
+impl Select for KBest {
+    #[inline(always)]
+    fn offer(&mut self, d2: f32, i: u32, ok: bool) {
+        if ok {
+            KBest::offer(self, d2, i);
+        }
+    }
+
+    fn worst_d2(&self) -> f32 {
+        if self.is_full() {
+            self.items[self.cap - 1].0
+        } else {
+            f32::INFINITY
+        }
+    }
 }
 
 /// The k best `(squared distance, index)` pairs seen so far, kept sorted ascending.
@@ -281,25 +433,28 @@ impl KBest {
         self.items.len() == self.cap
     }
 
-    fn worst_d2(&self) -> f32 {
-        self.items.last().map_or(f32::INFINITY, |e| e.0)
-    }
-
     /// Keeps `(d2, i)` if it is among the k smallest so far (ties broken by lower index).
-    #[inline]
+    #[inline(always)]
     pub fn offer(&mut self, d2: f32, i: u32) {
-        if self.is_full() {
-            let w = self.items[self.cap - 1];
-            if (d2, i) >= w {
+        let n = self.items.len();
+        if n == self.cap {
+            // Cheap float test first: most candidates are farther than the current k-th.
+            let (wd, wi) = self.items[n - 1];
+            if d2 > wd || (d2 == wd && i > wi) {
                 return;
             }
-            self.items.pop();
+        } else {
+            self.items.push((d2, i));
         }
-        let mut at = self.items.len();
-        while at > 0 && (d2, i) < self.items[at - 1] {
+        // Shift larger entries up one slot and drop the new one in (k is small); shifting
+        // rather than swapping avoids store-to-load stalls on the just-written slot.
+        let items = &mut self.items[..];
+        let mut at = items.len() - 1;
+        while at > 0 && before((d2, i), items[at - 1]) {
+            items[at] = items[at - 1];
             at -= 1;
         }
-        self.items.insert(at, (d2, i));
+        items[at] = (d2, i);
     }
 
     /// The selection, nearest first: `(squared distance, index)`.

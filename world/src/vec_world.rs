@@ -3,6 +3,9 @@
 use crate::config::{ConfigError, ScenarioConfig};
 use crate::world::{ActionError, EnvStep, Neighbour, TeamSpec, World};
 
+/// Most teams a scenario has (predator_prey: predators and prey).
+const MAX_TEAMS: usize = 2;
+
 /// What one `VecWorld::step` reports: one `EnvStep` per env, in env order.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct VecStep {
@@ -76,14 +79,15 @@ impl VecWorld {
     pub fn step_into(&mut self, actions: &[Vec<f32>], out: &mut VecStep) -> Result<(), ActionError> {
         self.check(actions)?;
         out.envs.resize_with(self.envs.len(), EnvStep::default);
-        let mut slices: Vec<&[f32]> = Vec::with_capacity(actions.len());
+        // Scenarios have one or two teams (`check` verified the count): no allocation per step.
+        let mut slices: [&[f32]; MAX_TEAMS] = [&[]; MAX_TEAMS];
+        let n_teams = actions.len();
         for (e, (world, step)) in self.envs.iter_mut().zip(&mut out.envs).enumerate() {
-            slices.clear();
-            for (a, spec) in actions.iter().zip(world.teams()) {
+            for (slot, (a, spec)) in slices.iter_mut().zip(actions.iter().zip(world.teams())) {
                 let n = spec.n_agents * 2;
-                slices.push(&a[e * n..(e + 1) * n]);
+                *slot = &a[e * n..(e + 1) * n];
             }
-            world.step_checked(&slices, step);
+            world.step_checked(&slices[..n_teams], step);
         }
         Ok(())
     }
