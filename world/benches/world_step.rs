@@ -28,13 +28,38 @@ fn bench(c: &mut Criterion) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(3));
     let cases: Vec<(&str, String, ScenarioConfig, usize)> = vec![
-        ("navigation", "50".into(), ScenarioConfig::navigation(50, 50), 1),
-        ("navigation", "50x32envs".into(), ScenarioConfig::navigation(50, 50), 32),
+        (
+            "navigation",
+            "50".into(),
+            ScenarioConfig::navigation(50, 50),
+            1,
+        ),
+        (
+            "navigation",
+            "50x32envs".into(),
+            ScenarioConfig::navigation(50, 50),
+            32,
+        ),
         ("pushball", "50".into(), ScenarioConfig::pushball(50), 1),
-        ("predator_prey", "80".into(), ScenarioConfig::predator_prey(60, 20), 1),
-        ("navigation", "1000".into(), navigation_same_density(1000), 1),
+        (
+            "predator_prey",
+            "80".into(),
+            ScenarioConfig::predator_prey(60, 20),
+            1,
+        ),
+        (
+            "navigation",
+            "1000".into(),
+            navigation_same_density(1000),
+            1,
+        ),
         // The paper's arena with 1000 agents: 20x the density, ~8 contacts per agent.
-        ("navigation", "1000dense".into(), ScenarioConfig::navigation(1000, 1000), 1),
+        (
+            "navigation",
+            "1000dense".into(),
+            ScenarioConfig::navigation(1000, 1000),
+            1,
+        ),
     ];
     for (name, size, cfg, n_envs) in cases {
         let mut world = VecWorld::new(&cfg, n_envs, 1).unwrap();
@@ -48,7 +73,11 @@ fn bench(c: &mut Criterion) {
                 world
                     .teams()
                     .iter()
-                    .map(|t| (0..n_envs * t.n_agents * 2).map(|_| rng.random_range(-1.0..=1.0)).collect())
+                    .map(|t| {
+                        (0..n_envs * t.n_agents * 2)
+                            .map(|_| rng.random_range(-1.0..=1.0))
+                            .collect()
+                    })
                     .collect()
             })
             .collect();

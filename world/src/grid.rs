@@ -154,11 +154,16 @@ impl Grid {
         let r2 = r * r;
         for row in r0..=r1 {
             let base = row * self.nx;
-            self.scan(self.start[base + c0], self.start[base + c1 + 1], q, |i, d2| {
-                if d2 <= r2 {
-                    f(i, d2)
-                }
-            });
+            self.scan(
+                self.start[base + c0],
+                self.start[base + c1 + 1],
+                q,
+                |i, d2| {
+                    if d2 <= r2 {
+                        f(i, d2)
+                    }
+                },
+            );
         }
     }
 
@@ -220,7 +225,10 @@ impl Grid {
     #[inline(always)]
     fn visit_block(&self, cx: isize, cy: isize, ring: isize, q: V2, f: &mut impl FnMut(u32, f32)) {
         let (nx, ny) = (self.nx as isize, self.ny as isize);
-        let (x_lo, x_hi) = ((cx - ring).max(0) as usize, (cx + ring).min(nx - 1) as usize);
+        let (x_lo, x_hi) = (
+            (cx - ring).max(0) as usize,
+            (cx + ring).min(nx - 1) as usize,
+        );
         for y in (cy - ring).max(0)..=(cy + ring).min(ny - 1) {
             self.visit_span(y as usize * self.nx, x_lo, x_hi, q, f);
         }
@@ -350,7 +358,8 @@ impl<const K: usize> SmallSelect<K> {
 
     fn write_to(&self, best: &mut KBest) {
         for &key in self.keys[..self.k].iter().take_while(|&&k| k != u64::MAX) {
-            best.items.push((f32::from_bits((key >> 32) as u32), key as u32));
+            best.items
+                .push((f32::from_bits((key >> 32) as u32), key as u32));
         }
     }
 }

@@ -44,7 +44,8 @@ mod vec_world;
 mod world;
 
 pub use config::{
-    ConfigError, NavigationConfig, PhysicsConfig, PredatorPreyConfig, PushballConfig, ScenarioConfig,
+    ConfigError, NavigationConfig, PhysicsConfig, PredatorPreyConfig, PushballConfig,
+    ScenarioConfig,
 };
 pub use nalgebra::Vector2;
 pub use vec_world::{VecStep, VecWorld};

@@ -73,7 +73,8 @@ pub(crate) fn observe_and_reward(w: &mut World, p: &Params) {
             &mut w.field_len[0][i],
             found,
         );
-        w.landmark_grid.knn(pi, f32::INFINITY, u32::MAX, &mut w.knn2);
+        w.landmark_grid
+            .knn(pi, f32::INFINITY, u32::MAX, &mut w.knn2);
         let lms = w.knn2.as_slice();
         let at = 4 + 4 * k;
         for (s, &(_, j)) in lms.iter().take(p.obs_landmarks).enumerate() {

@@ -13,21 +13,21 @@ pub const CUTOFF_MARGINS: f32 = 20.0;
 /// All entities of one env as struct-of-arrays. Entities `0..n_agents` act, entities
 /// `0..n_movable` integrate, the rest are static.
 #[derive(Debug, Clone, Default)]
-pub struct Bodies {
-    pub pos: Vec<V2>,
-    pub vel: Vec<V2>,
-    pub force: Vec<V2>,
-    pub radius: Vec<f32>,
-    pub inv_mass: Vec<f32>,
-    pub accel: Vec<f32>,
+pub(crate) struct Bodies {
+    pub(crate) pos: Vec<V2>,
+    pub(crate) vel: Vec<V2>,
+    pub(crate) force: Vec<V2>,
+    pub(crate) radius: Vec<f32>,
+    pub(crate) inv_mass: Vec<f32>,
+    pub(crate) accel: Vec<f32>,
     /// `f32::INFINITY` where there is no limit.
-    pub max_speed: Vec<f32>,
-    pub n_agents: usize,
-    pub n_movable: usize,
+    pub(crate) max_speed: Vec<f32>,
+    pub(crate) n_agents: usize,
+    pub(crate) n_movable: usize,
 }
 
 impl Bodies {
-    pub fn clear(&mut self) {
+    pub(crate) fn clear(&mut self) {
         self.pos.clear();
         self.vel.clear();
         self.force.clear();
@@ -40,7 +40,14 @@ impl Bodies {
     }
 
     /// Appends an entity at rest; `mass = None` makes it static.
-    pub fn push(&mut self, pos: V2, radius: f32, mass: Option<f32>, accel: f32, max_speed: Option<f32>) {
+    pub(crate) fn push(
+        &mut self,
+        pos: V2,
+        radius: f32,
+        mass: Option<f32>,
+        accel: f32,
+        max_speed: Option<f32>,
+    ) {
         self.pos.push(pos);
         self.vel.push(V2::zeros());
         self.force.push(V2::zeros());
@@ -48,10 +55,6 @@ impl Bodies {
         self.inv_mass.push(mass.map_or(0.0, |m| 1.0 / m));
         self.accel.push(accel);
         self.max_speed.push(max_speed.unwrap_or(f32::INFINITY));
-    }
-
-    pub fn len(&self) -> usize {
-        self.pos.len()
     }
 }
 
@@ -82,12 +85,16 @@ pub fn contact_force(phys: &PhysicsConfig, pa: V2, pb: V2, ra: f32, rb: f32) -> 
     }
     let d = d2.sqrt();
     let pen = k * softplus(-(d - dmin) / k);
-    let dir = if d > 0.0 { delta / d } else { V2::new(1.0, 0.0) };
+    let dir = if d > 0.0 {
+        delta / d
+    } else {
+        V2::new(1.0, 0.0)
+    };
     Some(dir * (phys.contact_force * pen))
 }
 
 /// Sets agent forces from actions already clipped to [-1, 1]: `F_i = accel_i * a_i`.
-pub fn apply_actions(bodies: &mut Bodies, actions: impl Iterator<Item = V2>) {
+pub(crate) fn apply_actions(bodies: &mut Bodies, actions: impl Iterator<Item = V2>) {
     for (i, a) in actions.enumerate().take(bodies.n_agents) {
         bodies.force[i] = a * bodies.accel[i];
     }
@@ -98,7 +105,7 @@ pub fn apply_actions(bodies: &mut Bodies, actions: impl Iterator<Item = V2>) {
 
 /// Adds the contact force of the pair (a, b) to both (static entities ignore theirs).
 #[inline]
-pub fn add_contact(phys: &PhysicsConfig, bodies: &mut Bodies, a: usize, b: usize) {
+pub(crate) fn add_contact(phys: &PhysicsConfig, bodies: &mut Bodies, a: usize, b: usize) {
     if let Some(f) = contact_force(
         phys,
         bodies.pos[a],
@@ -113,7 +120,7 @@ pub fn add_contact(phys: &PhysicsConfig, bodies: &mut Bodies, a: usize, b: usize
 
 /// One MPE integration step of every movable entity:
 /// `v <- v (1 - damping) + F/m dt`, clip `|v|` to `max_speed`, `p <- p + v dt`.
-pub fn integrate(phys: &PhysicsConfig, bodies: &mut Bodies) {
+pub(crate) fn integrate(phys: &PhysicsConfig, bodies: &mut Bodies) {
     let keep = 1.0 - phys.damping;
     for i in 0..bodies.n_movable {
         let mut v = bodies.vel[i] * keep + bodies.force[i] * (bodies.inv_mass[i] * phys.dt);

@@ -62,11 +62,23 @@ pub(crate) fn spawn(w: &mut World, c: &PredatorPreyConfig) {
     b.clear();
     for _ in 0..c.n_predators {
         let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(p, c.predator_radius, Some(c.agent_mass), c.predator_accel, c.predator_max_speed);
+        b.push(
+            p,
+            c.predator_radius,
+            Some(c.agent_mass),
+            c.predator_accel,
+            c.predator_max_speed,
+        );
     }
     for _ in 0..c.n_prey {
         let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(p, c.prey_radius, Some(c.agent_mass), c.prey_accel, c.prey_max_speed);
+        b.push(
+            p,
+            c.prey_radius,
+            Some(c.agent_mass),
+            c.prey_accel,
+            c.prey_max_speed,
+        );
     }
     for _ in 0..c.n_landmarks {
         let p = uniform_in_square(&mut w.rng, LANDMARK_SPAWN * c.arena);
@@ -94,7 +106,11 @@ pub(crate) fn observe_and_reward(w: &mut World, p: &Params) {
             let mut at = 4;
             for (other, k) in [(0, p.k_pred), (1, p.k_prey)] {
                 let base = w.team_range[other].start;
-                let exclude = if other == team { local as u32 } else { u32::MAX };
+                let exclude = if other == team {
+                    local as u32
+                } else {
+                    u32::MAX
+                };
                 w.knn.reset(k);
                 w.grids[other].knn(pi, f32::INFINITY, exclude, &mut w.knn);
                 let found = w.knn.as_slice();
@@ -150,7 +166,12 @@ pub(crate) fn tally_step(w: &mut World) {
     let n_pred = w.team_range[0].len();
     w.tally.onsets += w.count_onsets(is_catch(n_pred));
     let catch = is_catch(n_pred);
-    w.tally.contact_steps += w.contacts.touching.iter().filter(|&&(a, b)| catch(a, b)).count() as u64;
+    w.tally.contact_steps += w
+        .contacts
+        .touching
+        .iter()
+        .filter(|&&(a, b)| catch(a, b))
+        .count() as u64;
 }
 
 /// `predator_score` / `prey_score` (per team, mean over agents of the episode's summed reward),

@@ -93,7 +93,10 @@ pub(crate) fn metrics(w: &World) -> Vec<(String, f64)> {
 
 /// A point uniform in `[-half, half]^2`.
 pub(crate) fn uniform_in_square(rng: &mut impl Rng, half: f32) -> V2 {
-    V2::new(rng.random_range(-half..=half), rng.random_range(-half..=half))
+    V2::new(
+        rng.random_range(-half..=half),
+        rng.random_range(-half..=half),
+    )
 }
 
 /// Writes `[dx, dy, dvx, dvy]` of entity (`pj`, `vj`) relative to (`p`, `v`) at `row[at..at+4]`.

@@ -98,7 +98,10 @@ impl World {
                     );
                 }
                 None => {
-                    let _ = writeln!(s, "<!-- edge ({team}, {a}, {b}) names no agent: not drawn -->");
+                    let _ = writeln!(
+                        s,
+                        "<!-- edge ({team}, {a}, {b}) names no agent: not drawn -->"
+                    );
                 }
             }
         }

@@ -76,7 +76,11 @@ impl VecWorld {
 
     /// `step` writing into `out`, reusing its buffers (no allocation once warm, except for the
     /// summaries of finished episodes).
-    pub fn step_into(&mut self, actions: &[Vec<f32>], out: &mut VecStep) -> Result<(), ActionError> {
+    pub fn step_into(
+        &mut self,
+        actions: &[Vec<f32>],
+        out: &mut VecStep,
+    ) -> Result<(), ActionError> {
         self.check(actions)?;
         out.envs.resize_with(self.envs.len(), EnvStep::default);
         // Scenarios have one or two teams (`check` verified the count): no allocation per step.

@@ -185,7 +185,10 @@ impl World {
             phys: cfg.physics().clone(),
             rng,
             bodies: Bodies::default(),
-            obs: teams.iter().map(|t| vec![0.0; t.n_agents * t.obs_dim]).collect(),
+            obs: teams
+                .iter()
+                .map(|t| vec![0.0; t.n_agents * t.obs_dim])
+                .collect(),
             field_idx: teams
                 .iter()
                 .zip(&field_k)
@@ -311,18 +314,29 @@ impl World {
         for r in &mut self.rewards {
             r.fill(0.0);
         }
-        self.contacts.prev_touching.clone_from(&self.contacts.touching);
+        self.contacts
+            .prev_touching
+            .clone_from(&self.contacts.touching);
         crate::scenario::on_episode_start(self);
     }
 
     /// Moves one entity and recomputes observations; the new state counts as the current one
     /// (a contact that already exists here is not an onset; before the first step it is also the
     /// episode's initial state, e.g. pushball's `d_0`). For tests and scripted setups.
-    pub fn place(&mut self, entity: Entity, pos: [f32; 2], vel: [f32; 2]) -> Result<(), PlaceError> {
+    pub fn place(
+        &mut self,
+        entity: Entity,
+        pos: [f32; 2],
+        vel: [f32; 2],
+    ) -> Result<(), PlaceError> {
         let i = self.entity_index(entity)?;
         for (what, value) in [("pos", pos), ("vel", vel)] {
             if !value.iter().all(|v| v.is_finite()) {
-                return Err(PlaceError::NotFinite { entity, what, value });
+                return Err(PlaceError::NotFinite {
+                    entity,
+                    what,
+                    value,
+                });
             }
         }
         if i >= self.bodies.n_movable && vel != [0.0, 0.0] {
@@ -335,7 +349,9 @@ impl World {
                 .build(&self.bodies.pos[self.landmarks.clone()], 1e-3);
         }
         self.refresh();
-        self.contacts.prev_touching.clone_from(&self.contacts.touching);
+        self.contacts
+            .prev_touching
+            .clone_from(&self.contacts.touching);
         if self.t == 0 {
             crate::scenario::on_episode_start(self);
         }
@@ -350,7 +366,9 @@ impl World {
                 _ => missing,
             },
             Entity::Landmark(l) if l < self.landmarks.len() => Ok(self.landmarks.start + l),
-            Entity::Ball if matches!(self.cfg, ScenarioConfig::Pushball(_)) => Ok(self.obstacles.start),
+            Entity::Ball if matches!(self.cfg, ScenarioConfig::Pushball(_)) => {
+                Ok(self.obstacles.start)
+            }
             _ => missing,
         }
     }
@@ -410,7 +428,10 @@ impl World {
         self.t += 1;
         self.refresh();
         self.tally_step();
-        std::mem::swap(&mut self.contacts.prev_touching, &mut self.contacts.touching);
+        std::mem::swap(
+            &mut self.contacts.prev_touching,
+            &mut self.contacts.touching,
+        );
         copy_rows(&mut out.rewards, &self.rewards);
         copy_rows(&mut out.next_obs, &self.obs);
         out.terminal = false;

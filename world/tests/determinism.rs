@@ -14,7 +14,11 @@ fn trajectory(cfg: &ScenarioConfig, n_envs: usize, seed: u64, steps: usize) -> V
         let actions: Vec<Vec<f32>> = v
             .teams()
             .iter()
-            .map(|t| (0..n_envs * t.n_agents * 2).map(|_| rng.random_range(-1.5..1.5)).collect())
+            .map(|t| {
+                (0..n_envs * t.n_agents * 2)
+                    .map(|_| rng.random_range(-1.5..1.5))
+                    .collect()
+            })
             .collect();
         v.step_into(&actions, &mut out).unwrap();
         for e in &out.envs {
@@ -31,7 +35,10 @@ fn trajectory(cfg: &ScenarioConfig, n_envs: usize, seed: u64, steps: usize) -> V
 }
 
 fn all_scenarios() -> Vec<ScenarioConfig> {
-    ScenarioConfig::NAMES.iter().map(|n| ScenarioConfig::by_name(n).unwrap()).collect()
+    ScenarioConfig::NAMES
+        .iter()
+        .map(|n| ScenarioConfig::by_name(n).unwrap())
+        .collect()
 }
 
 #[test]
@@ -40,14 +47,23 @@ fn same_seed_gives_a_bit_identical_trajectory_across_resets() {
         let steps = cfg.episode_len() + 10;
         let a = trajectory(&cfg, 2, 42, steps);
         assert_eq!(a, trajectory(&cfg, 2, 42, steps), "{}", cfg.name());
-        assert!(a.iter().all(|&b| f32::from_bits(b).is_finite()), "{}", cfg.name());
+        assert!(
+            a.iter().all(|&b| f32::from_bits(b).is_finite()),
+            "{}",
+            cfg.name()
+        );
     }
 }
 
 #[test]
 fn different_seeds_give_different_worlds() {
     for cfg in all_scenarios() {
-        assert_ne!(trajectory(&cfg, 1, 1, 3), trajectory(&cfg, 1, 2, 3), "{}", cfg.name());
+        assert_ne!(
+            trajectory(&cfg, 1, 1, 3),
+            trajectory(&cfg, 1, 2, 3),
+            "{}",
+            cfg.name()
+        );
         let v = VecWorld::new(&cfg, 2, 1).unwrap();
         assert_ne!(v.obs(0, 0), v.obs(1, 0), "envs of one VecWorld must differ");
     }
@@ -59,7 +75,9 @@ fn an_env_does_not_depend_on_how_many_run_beside_it() {
     let mut one = VecWorld::new(&cfg, 1, 5).unwrap();
     let mut three = VecWorld::new(&cfg, 3, 5).unwrap();
     for t in 0..60 {
-        let a: Vec<f32> = (0..40).map(|i| ((i * 7 + t) % 11) as f32 / 5.0 - 1.0).collect();
+        let a: Vec<f32> = (0..40)
+            .map(|i| ((i * 7 + t) % 11) as f32 / 5.0 - 1.0)
+            .collect();
         let a3: Vec<f32> = a.iter().chain(&vec![0.0; 80]).copied().collect();
         one.step(&[a]).unwrap();
         three.step(&[a3]).unwrap();
@@ -69,7 +87,10 @@ fn an_env_does_not_depend_on_how_many_run_beside_it() {
 
 #[test]
 fn scale_settings_run_with_finite_observations() {
-    for cfg in [ScenarioConfig::navigation(100, 100), ScenarioConfig::navigation(1000, 1000)] {
+    for cfg in [
+        ScenarioConfig::navigation(100, 100),
+        ScenarioConfig::navigation(1000, 1000),
+    ] {
         let mut v = VecWorld::new(&cfg, 1, 3).unwrap();
         let n = v.teams()[0].n_agents;
         for _ in 0..5 {

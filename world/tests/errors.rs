@@ -6,7 +6,7 @@ use atoc_world::{
 };
 
 fn err(cfg: ScenarioConfig) -> ConfigError {
-    VecWorld::new(&cfg, 1, 0).err().expect("config must be rejected")
+    VecWorld::new(&cfg, 1, 0).expect_err("config must be rejected")
 }
 
 #[test]
@@ -14,12 +14,24 @@ fn bad_configs_name_the_field_and_range() {
     let e = err(ScenarioConfig::navigation(0, 50));
     assert_eq!(e.field, "navigation.n_agents");
     assert!(e.allowed.contains("[1,"), "{e}");
-    let e = err(ScenarioConfig::Navigation(NavigationConfig { agent_radius: -0.05, ..Default::default() }));
-    assert_eq!((e.field.as_str(), e.value.as_str()), ("navigation.agent_radius", "-0.05"));
+    let e = err(ScenarioConfig::Navigation(NavigationConfig {
+        agent_radius: -0.05,
+        ..Default::default()
+    }));
+    assert_eq!(
+        (e.field.as_str(), e.value.as_str()),
+        ("navigation.agent_radius", "-0.05")
+    );
     assert!(e.to_string().contains("finite and > 0"), "{e}");
-    let e = err(ScenarioConfig::Pushball(PushballConfig { ball_mass: f32::NAN, ..Default::default() }));
+    let e = err(ScenarioConfig::Pushball(PushballConfig {
+        ball_mass: f32::NAN,
+        ..Default::default()
+    }));
     assert_eq!(e.field, "pushball.ball_mass");
-    let e = err(ScenarioConfig::Pushball(PushballConfig { ball_start_max: 1.0, ..Default::default() }));
+    let e = err(ScenarioConfig::Pushball(PushballConfig {
+        ball_start_max: 1.0,
+        ..Default::default()
+    }));
     assert_eq!(e.field, "pushball.ball_start_max");
     assert!(e.allowed.contains("ball_start_min"), "{e}");
     let e = err(ScenarioConfig::PredatorPrey(PredatorPreyConfig {
@@ -28,14 +40,24 @@ fn bad_configs_name_the_field_and_range() {
     }));
     assert_eq!(e.field, "predator_prey.prey_max_speed");
     let e = err(ScenarioConfig::PredatorPrey(PredatorPreyConfig {
-        physics: PhysicsConfig { damping: 1.0, ..Default::default() },
+        physics: PhysicsConfig {
+            damping: 1.0,
+            ..Default::default()
+        },
         ..Default::default()
     }));
     assert_eq!(e.field, "predator_prey.physics.damping");
     assert!(e.allowed.contains("[0, 1)"));
-    let e = VecWorld::new(&ScenarioConfig::default(), 0, 0).err().unwrap();
+    let e = VecWorld::new(&ScenarioConfig::default(), 0, 0)
+        .err()
+        .unwrap();
     assert_eq!(e.field, "n_envs");
-    assert!(ScenarioConfig::by_name("pushbal").unwrap_err().allowed.contains("pushball"));
+    assert!(
+        ScenarioConfig::by_name("pushbal")
+            .unwrap_err()
+            .allowed
+            .contains("pushball")
+    );
 }
 
 #[test]
@@ -56,14 +78,33 @@ fn bad_actions_are_errors_and_leave_the_worlds_unchanged() {
     let mut v = VecWorld::new(&ScenarioConfig::predator_prey(3, 2), 2, 0).unwrap();
     let before: Vec<f32> = v.obs(1, 1).to_vec();
     let good = || vec![vec![0.0; 2 * 3 * 2], vec![0.0; 2 * 2 * 2]];
-    assert_eq!(v.step(&good()[..1]).unwrap_err(), ActionError::Teams { expected: 2, got: 1 });
+    assert_eq!(
+        v.step(&good()[..1]).unwrap_err(),
+        ActionError::Teams {
+            expected: 2,
+            got: 1
+        }
+    );
     let mut a = good();
     a[1].pop();
-    assert_eq!(v.step(&a).unwrap_err(), ActionError::Length { team: 1, expected: 8, got: 7 });
+    assert_eq!(
+        v.step(&a).unwrap_err(),
+        ActionError::Length {
+            team: 1,
+            expected: 8,
+            got: 7
+        }
+    );
     let mut a = good();
     a[1][7] = f32::NAN; // env 1, prey 1, y
     match v.step(&a).unwrap_err() {
-        ActionError::NotFinite { team: 1, env: 1, agent: 1, component: 1, value } => assert!(value.is_nan()),
+        ActionError::NotFinite {
+            team: 1,
+            env: 1,
+            agent: 1,
+            component: 1,
+            value,
+        } => assert!(value.is_nan()),
         other => panic!("{other:?}"),
     }
     let mut a = good();
@@ -79,7 +120,8 @@ fn bad_actions_are_errors_and_leave_the_worlds_unchanged() {
 #[test]
 fn config_reads_from_a_tagged_map_with_defaults_and_rejects_unknown_fields() {
     let cfg: ScenarioConfig =
-        serde_json::from_str(r#"{"scenario": "navigation", "n_agents": 100, "n_landmarks": 100}"#).unwrap();
+        serde_json::from_str(r#"{"scenario": "navigation", "n_agents": 100, "n_landmarks": 100}"#)
+            .unwrap();
     assert_eq!(cfg, ScenarioConfig::navigation(100, 100));
     let cfg: ScenarioConfig =
         serde_json::from_str(r#"{"scenario": "predator_prey", "physics": {"dt": 0.05}}"#).unwrap();
@@ -91,8 +133,12 @@ fn config_reads_from_a_tagged_map_with_defaults_and_rejects_unknown_fields() {
         other => panic!("{other:?}"),
     }
     assert_eq!(cfg.name(), "predator_prey");
-    let round: ScenarioConfig = serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
+    let round: ScenarioConfig =
+        serde_json::from_str(&serde_json::to_string(&cfg).unwrap()).unwrap();
     assert_eq!(round, cfg);
-    assert!(serde_json::from_str::<ScenarioConfig>(r#"{"scenario": "navigation", "n_agent": 5}"#).is_err());
+    assert!(
+        serde_json::from_str::<ScenarioConfig>(r#"{"scenario": "navigation", "n_agent": 5}"#)
+            .is_err()
+    );
     assert!(serde_json::from_str::<ScenarioConfig>(r#"{"scenario": "soccer"}"#).is_err());
 }

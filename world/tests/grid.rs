@@ -32,7 +32,10 @@ fn points(n: usize, shape: u8, seed: u64) -> Vec<V2> {
             0 => V2::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)),
             1 => {
                 let c = if rng.random_bool(0.5) { 0.8 } else { -0.5 };
-                V2::new(c + rng.random_range(-0.05..0.05), c + rng.random_range(-0.05..0.05))
+                V2::new(
+                    c + rng.random_range(-0.05..0.05),
+                    c + rng.random_range(-0.05..0.05),
+                )
             }
             _ => V2::new(rng.random_range(-3.0..3.0), rng.random_range(-0.2..0.2)),
         })
@@ -92,7 +95,10 @@ fn rebuilding_reuses_the_grid_for_moved_points() {
         grid.build(&pts, 0.12);
         for (i, &q) in pts.iter().enumerate().step_by(7) {
             grid.knn(q, f32::INFINITY, i as u32, &mut best);
-            assert_eq!(best.as_slice(), &brute_knn(&pts, q, 3, f32::INFINITY, i as u32)[..]);
+            assert_eq!(
+                best.as_slice(),
+                &brute_knn(&pts, q, 3, f32::INFINITY, i as u32)[..]
+            );
         }
     }
 }

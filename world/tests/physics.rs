@@ -2,9 +2,7 @@
 
 mod common;
 
-use atoc_world::{
-    NavigationConfig, PredatorPreyConfig, PushballConfig, ScenarioConfig, World,
-};
+use atoc_world::{NavigationConfig, PredatorPreyConfig, PushballConfig, ScenarioConfig, World};
 use common::{agent, park_all, step, step_idle};
 
 const DT: f64 = 0.1;
@@ -72,7 +70,12 @@ fn overlapping_agents_get_equal_and_opposite_contact_forces() {
     let f = mpe_contact((xb - xa) as f64, 0.1);
     let expect_v = f * DT; // mass 1, from rest
     let v = w.agent_velocities(0);
-    assert!((v[0].x as f64 + expect_v).abs() < 1e-4 * expect_v, "{} vs -{}", v[0].x, expect_v);
+    assert!(
+        (v[0].x as f64 + expect_v).abs() < 1e-4 * expect_v,
+        "{} vs -{}",
+        v[0].x,
+        expect_v
+    );
     assert_eq!(v[0].x, -v[1].x);
     assert_eq!(v[0].y, 0.0);
     assert_eq!(v[1].y, 0.0);
@@ -86,16 +89,21 @@ fn contact_force_is_negligible_beyond_the_margin_and_zero_past_cutoff() {
     let mut w = navigation(2, 10);
     // Just apart by 5 margins: force is tiny but present in MPE; past 20 margins it is skipped.
     w.place(agent(0, 0), [0.0, 0.0], [0.0, 0.0]).unwrap();
-    w.place(agent(0, 1), [0.1 + 0.025, 0.0], [0.0, 0.0]).unwrap();
+    w.place(agent(0, 1), [0.1 + 0.025, 0.0], [0.0, 0.0])
+        .unwrap();
     step_idle(&mut w);
     assert_eq!(w.agent_velocities(0)[0].x, 0.0);
     let mut w = navigation(2, 10);
     w.place(agent(0, 0), [0.0, 0.0], [0.0, 0.0]).unwrap();
-    w.place(agent(0, 1), [0.1 + 0.005, 0.0], [0.0, 0.0]).unwrap();
+    w.place(agent(0, 1), [0.1 + 0.005, 0.0], [0.0, 0.0])
+        .unwrap();
     step_idle(&mut w);
     let expect = mpe_contact(0.105, 0.1) * DT;
     let got = -w.agent_velocities(0)[0].x as f64;
-    assert!(got > 0.0 && (got - expect).abs() < 1e-3 * expect + 1e-12, "{got} vs {expect}");
+    assert!(
+        got > 0.0 && (got - expect).abs() < 1e-3 * expect + 1e-12,
+        "{got} vs {expect}"
+    );
 }
 
 #[test]
@@ -106,8 +114,10 @@ fn ball_accelerates_two_hundred_times_less_than_the_agent_in_the_same_contact() 
     });
     let mut w = World::new(&cfg, 3, 0).unwrap();
     let overlap = 0.02f32;
-    w.place(atoc_world::Entity::Ball, [1.0, 0.0], [0.0, 0.0]).unwrap();
-    w.place(agent(0, 0), [1.0 - 0.65 + overlap, 0.0], [0.0, 0.0]).unwrap();
+    w.place(atoc_world::Entity::Ball, [1.0, 0.0], [0.0, 0.0])
+        .unwrap();
+    w.place(agent(0, 0), [1.0 - 0.65 + overlap, 0.0], [0.0, 0.0])
+        .unwrap();
     step_idle(&mut w);
     let (_, vball) = w.ball().unwrap();
     let vagent = w.agent_velocities(0)[0];
@@ -132,12 +142,19 @@ fn max_speed_caps_predators_and_prey() {
     let mut top = [0.0f32; 2];
     for _ in 0..50 {
         step(&mut w, &[vec![[1.0, 1.0]], vec![[-1.0, 1.0]]]);
-        for team in 0..2 {
-            let v = w.agent_velocities(team)[0];
-            top[team] = top[team].max(v.norm());
+        for (team, top) in top.iter_mut().enumerate() {
+            *top = top.max(w.agent_velocities(team)[0].norm());
         }
     }
     // Uncapped terminal speeds would be 3*0.1/0.25*sqrt(2) and 4*0.1/0.25*sqrt(2).
-    assert!(top[0] <= 1.0 + 1e-6 && top[0] > 1.0 - 1e-4, "predator {}", top[0]);
-    assert!(top[1] <= 1.3 + 1e-6 && top[1] > 1.3 - 1e-4, "prey {}", top[1]);
+    assert!(
+        top[0] <= 1.0 + 1e-6 && top[0] > 1.0 - 1e-4,
+        "predator {}",
+        top[0]
+    );
+    assert!(
+        top[1] <= 1.3 + 1e-6 && top[1] > 1.3 - 1e-4,
+        "prey {}",
+        top[1]
+    );
 }

@@ -32,7 +32,11 @@ fn pp(n_predators: usize, n_prey: usize, n_landmarks: usize) -> World {
 fn default_observation_sizes_are_32_48_40() {
     let dims = |cfg: ScenarioConfig| {
         let v = VecWorld::new(&cfg, 2, 0).unwrap();
-        let t: Vec<_> = v.teams().iter().map(|t| (t.name.clone(), t.n_agents, t.obs_dim, t.act_dim)).collect();
+        let t: Vec<_> = v
+            .teams()
+            .iter()
+            .map(|t| (t.name.clone(), t.n_agents, t.obs_dim, t.act_dim))
+            .collect();
         for (team, spec) in v.teams().iter().enumerate() {
             assert_eq!(v.obs(1, team).len(), spec.n_agents * spec.obs_dim);
             assert!(v.obs(1, team).iter().all(|x| x.is_finite()));
@@ -44,7 +48,10 @@ fn default_observation_sizes_are_32_48_40() {
     let push = dims(ScenarioConfig::by_name("pushball").unwrap());
     assert_eq!(push, vec![("agents".into(), 50, 48, 2)]);
     let prey = dims(ScenarioConfig::by_name("predator_prey").unwrap());
-    assert_eq!(prey, vec![("predators".into(), 60, 40, 2), ("prey".into(), 20, 40, 2)]);
+    assert_eq!(
+        prey,
+        vec![("predators".into(), 60, 40, 2), ("prey".into(), 20, 40, 2)]
+    );
 }
 
 #[test]
@@ -54,8 +61,10 @@ fn navigation_observation_is_nearest_first_and_zero_padded() {
     w.place(agent(0, 0), [0.0, 0.0], [0.5, -0.25]).unwrap();
     w.place(agent(0, 1), [0.9, 0.0], [0.0, 1.0]).unwrap();
     w.place(agent(0, 2), [0.0, -0.4], [0.0, 0.0]).unwrap();
-    w.place(Entity::Landmark(0), [-0.7, 0.0], [0.0, 0.0]).unwrap();
-    w.place(Entity::Landmark(1), [0.0, 0.2], [0.0, 0.0]).unwrap();
+    w.place(Entity::Landmark(0), [-0.7, 0.0], [0.0, 0.0])
+        .unwrap();
+    w.place(Entity::Landmark(1), [0.0, 0.2], [0.0, 0.0])
+        .unwrap();
     let row = &w.obs(0)[..32];
     let want: [f32; 32] = [
         0.5, -0.25, 0.0, 0.0, // own vel, pos
@@ -68,7 +77,10 @@ fn navigation_observation_is_nearest_first_and_zero_padded() {
     ];
     assert_eq!(row, &want);
     let fields = w.fields(0);
-    assert_eq!(fields[0].iter().map(|n| n.index).collect::<Vec<_>>(), vec![2, 1]);
+    assert_eq!(
+        fields[0].iter().map(|n| n.index).collect::<Vec<_>>(),
+        vec![2, 1]
+    );
     assert!((fields[0][0].dist - 0.4).abs() < 1e-6 && (fields[0][1].dist - 0.9).abs() < 1e-6);
 }
 
@@ -84,8 +96,14 @@ fn pushball_observation_has_ball_then_agents_within_radius() {
     w.place(agent(0, 1), [0.0, 0.99], [0.0, 0.0]).unwrap();
     w.place(agent(0, 2), [-1.01, 0.0], [0.0, 0.0]).unwrap();
     let row = &w.obs(0)[..48];
-    assert_eq!(&row[..12], &[0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.1, 0.0, 0.0, 0.99, 0.0, 0.0]);
-    assert!(row[12..].iter().all(|&x| x == 0.0), "agent 2 is beyond obs_radius 1.0");
+    assert_eq!(
+        &row[..12],
+        &[0.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.1, 0.0, 0.0, 0.99, 0.0, 0.0]
+    );
+    assert!(
+        row[12..].iter().all(|&x| x == 0.0),
+        "agent 2 is beyond obs_radius 1.0"
+    );
     assert_eq!(w.fields(0)[0].len(), 1);
     // The shared reward is minus the ball's distance to the origin after the step.
     let out = step_idle(&mut w);
@@ -100,9 +118,12 @@ fn predator_prey_observation_blocks_exclude_self() {
     w.place(agent(0, 1), [0.5, 0.0], [0.0, 0.0]).unwrap();
     w.place(agent(1, 0), [0.0, 0.6], [0.0, 0.0]).unwrap();
     w.place(agent(1, 1), [0.0, -0.7], [0.0, 0.0]).unwrap();
-    w.place(Entity::Landmark(0), [1.5, 1.5], [0.0, 0.0]).unwrap();
-    w.place(Entity::Landmark(1), [-1.0, 0.0], [0.0, 0.0]).unwrap();
-    w.place(Entity::Landmark(2), [1.5, -1.5], [0.0, 0.0]).unwrap();
+    w.place(Entity::Landmark(0), [1.5, 1.5], [0.0, 0.0])
+        .unwrap();
+    w.place(Entity::Landmark(1), [-1.0, 0.0], [0.0, 0.0])
+        .unwrap();
+    w.place(Entity::Landmark(2), [1.5, -1.5], [0.0, 0.0])
+        .unwrap();
     let pred0 = &w.obs(0)[..40];
     assert_eq!(&pred0[4..8], &[0.5, 0.0, 0.0, 0.0]); // the other predator
     assert!(pred0[8..24].iter().all(|&x| x == 0.0)); // 4 missing predators
@@ -121,7 +142,8 @@ fn predator_prey_observation_blocks_exclude_self() {
 fn landmark_is_occupied_exactly_within_point_one() {
     for (x, want) in [(0.099f32, 100.0), (0.1, 100.0), (0.101, 0.0)] {
         let mut w = nav(1, 1, 1);
-        w.place(Entity::Landmark(0), [0.0, 0.0], [0.0, 0.0]).unwrap();
+        w.place(Entity::Landmark(0), [0.0, 0.0], [0.0, 0.0])
+            .unwrap();
         w.place(agent(0, 0), [x, 0.0], [0.0, 0.0]).unwrap();
         let out = step_idle(&mut w);
         let s = out.finished.expect("episode_len 1 ends at once");
@@ -131,7 +153,9 @@ fn landmark_is_occupied_exactly_within_point_one() {
 
 /// Two agents pushed into each other (half throttle, so they stay pressed together).
 fn press(w: &mut World, steps: usize) -> Vec<atoc_world::EnvStep> {
-    (0..steps).map(|_| step(w, &[vec![[0.5, 0.0], [-0.5, 0.0]]])).collect()
+    (0..steps)
+        .map(|_| step(w, &[vec![[0.5, 0.0], [-0.5, 0.0]]]))
+        .collect()
 }
 
 fn place_pair(w: &mut World, gap: f32) {
@@ -143,7 +167,8 @@ fn place_pair(w: &mut World, gap: f32) {
 #[test]
 fn collision_counts_once_per_contact_onset_and_penalises_each_touching_step() {
     let mut w = nav(2, 1, 60);
-    w.place(Entity::Landmark(0), [0.0, 5.0], [0.0, 0.0]).unwrap();
+    w.place(Entity::Landmark(0), [0.0, 5.0], [0.0, 0.0])
+        .unwrap();
     place_pair(&mut w, 0.02);
     let mut steps = press(&mut w, 30);
     place_pair(&mut w, 0.02); // apart again: the next contact is a new onset
@@ -162,10 +187,22 @@ fn collision_counts_once_per_contact_onset_and_penalises_each_touching_step() {
         prev = touching;
         let to_landmark = (p[0].powi(2) + (p[1] - 5.0).powi(2)).sqrt();
         let want = -to_landmark - if touching { 1.0 } else { 0.0 };
-        assert!((out.rewards[0][0] - want).abs() < 1e-5, "{} vs {want}", out.rewards[0][0]);
+        assert!(
+            (out.rewards[0][0] - want).abs() < 1e-5,
+            "{} vs {want}",
+            out.rewards[0][0]
+        );
     }
-    assert!(onsets >= 2 && touching_steps >= 2 * onsets, "{onsets} onsets, {touching_steps} touching steps");
-    let s = steps.last().unwrap().finished.clone().expect("60 steps end the episode");
+    assert!(
+        onsets >= 2 && touching_steps >= 2 * onsets,
+        "{onsets} onsets, {touching_steps} touching steps"
+    );
+    let s = steps
+        .last()
+        .unwrap()
+        .finished
+        .clone()
+        .expect("60 steps end the episode");
     assert_eq!(metric(&s, "collisions"), onsets as f64);
     let mean = steps
         .iter()
@@ -179,12 +216,16 @@ fn collision_counts_once_per_contact_onset_and_penalises_each_touching_step() {
 #[test]
 fn contact_at_the_start_is_not_an_onset() {
     let mut w = nav(2, 1, 5);
-    w.place(Entity::Landmark(0), [0.0, 5.0], [0.0, 0.0]).unwrap();
+    w.place(Entity::Landmark(0), [0.0, 5.0], [0.0, 0.0])
+        .unwrap();
     place_pair(&mut w, -0.03);
     let steps = press(&mut w, 5);
     let touching = |o: &atoc_world::EnvStep| (o.next_obs[0][2] - o.next_obs[0][34]).abs() < 0.1;
     assert!(steps.iter().all(touching));
-    assert_eq!(metric(steps[4].finished.as_ref().unwrap(), "collisions"), 0.0);
+    assert_eq!(
+        metric(steps[4].finished.as_ref().unwrap(), "collisions"),
+        0.0
+    );
 }
 
 #[test]
@@ -217,13 +258,21 @@ fn predator_gains_and_prey_loses_ten_per_touching_pair() {
         assert_eq!(out.rewards[0], sum.to_vec());
         assert_eq!(out.rewards[1], vec![-sum.iter().sum::<f32>()]);
     }
-    let s = steps.last().unwrap().finished.clone().expect("100 steps end the episode");
+    let s = steps
+        .last()
+        .unwrap()
+        .finished
+        .clone()
+        .expect("100 steps end the episode");
     assert!(onsets >= 2 && contact_steps > onsets);
     assert_eq!(metric(&s, "catches"), onsets as f64);
     assert_eq!(metric(&s, "contact_steps"), contact_steps as f64);
     assert!((metric(&s, "predator_score") - 10.0 * contact_steps as f64 / 3.0).abs() < 1e-6);
     assert!((metric(&s, "prey_score") + 10.0 * contact_steps as f64).abs() < 1e-6);
-    assert_eq!(s.returns, vec![metric(&s, "predator_score"), metric(&s, "prey_score")]);
+    assert_eq!(
+        s.returns,
+        vec![metric(&s, "predator_score"), metric(&s, "prey_score")]
+    );
 }
 
 #[test]
@@ -240,9 +289,14 @@ fn prey_boundary_penalty_follows_the_paper_relative_to_the_arena() {
     ] {
         let mut w = pp(1, 1, 0);
         park_all(&mut w);
-        w.place(agent(1, 0), [ax * w_half, ay * w_half], [0.0, 0.0]).unwrap();
+        w.place(agent(1, 0), [ax * w_half, ay * w_half], [0.0, 0.0])
+            .unwrap();
         let out = step_idle(&mut w);
-        assert!((out.rewards[1][0] - want).abs() < 1e-4, "({ax}, {ay}): {}", out.rewards[1][0]);
+        assert!(
+            (out.rewards[1][0] - want).abs() < 1e-4,
+            "({ax}, {ay}): {}",
+            out.rewards[1][0]
+        );
     }
 }
 
@@ -294,4 +348,70 @@ fn env_auto_resets_after_episode_len_and_reports_once() {
             assert_eq!(out.envs[0].next_obs[0], v.obs(0, 0));
         }
     }
+}
+
+#[test]
+fn fields_are_the_nearest_same_team_agents_by_brute_force() {
+    let mut v = VecWorld::new(&ScenarioConfig::predator_prey(60, 20), 1, 8).unwrap();
+    for t in 0..30 {
+        let a: Vec<Vec<f32>> = v
+            .teams()
+            .iter()
+            .map(|s| {
+                (0..s.n_agents * 2)
+                    .map(|i| ((i * 13 + t * 7) % 17) as f32 / 8.0 - 1.0)
+                    .collect()
+            })
+            .collect();
+        v.step(&a).unwrap();
+    }
+    for (team, k) in [(0, 5), (1, 3)] {
+        let pos = v.env(0).agent_positions(team);
+        for (i, field) in v.fields(0, team).iter().enumerate() {
+            let mut want: Vec<(f32, usize)> = (0..pos.len())
+                .filter(|&j| j != i)
+                .map(|j| {
+                    let (dx, dy) = (pos[j].x - pos[i].x, pos[j].y - pos[i].y);
+                    (dx * dx + dy * dy, j)
+                })
+                .collect();
+            want.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let got: Vec<usize> = field.iter().map(|n| n.index).collect();
+            let want_idx: Vec<usize> = want.iter().take(k).map(|w| w.1).collect();
+            assert_eq!(got, want_idx, "team {team} agent {i}");
+            for (n, w) in field.iter().zip(&want) {
+                assert!((n.dist - w.0.sqrt()).abs() < 1e-6);
+            }
+        }
+    }
+}
+
+#[test]
+fn svg_draws_every_entity_and_the_group_edges() {
+    let v = VecWorld::new(&ScenarioConfig::predator_prey(6, 4), 1, 1).unwrap();
+    let svg = v.svg(0, &[(0, 0, 1), (1, 2, 3), (1, 0, 9)]);
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    assert_eq!(svg.matches("<circle").count(), 6 + 4 + 5);
+    assert_eq!(
+        svg.matches("fill=\"#3973ac\"").count(),
+        6,
+        "predators in the team-0 colour"
+    );
+    assert_eq!(
+        svg.matches("fill=\"#c0392b\"").count(),
+        4,
+        "prey in the team-1 colour"
+    );
+    assert_eq!(svg.matches("<line").count(), 2);
+    assert!(svg.contains("edge (1, 0, 9) names no agent"));
+    let p = v.env(0).agent_positions(1)[2];
+    assert!(svg.contains(&format!("x1=\"{}\" y1=\"{}\"", p.x, p.y)));
+    let ball = VecWorld::new(&ScenarioConfig::pushball(3), 1, 1)
+        .unwrap()
+        .svg(0, &[]);
+    assert_eq!(
+        ball.matches("<circle").count(),
+        3 + 2,
+        "agents, the ball and its target ring"
+    );
 }

@@ -17,7 +17,10 @@ pub fn step(w: &mut World, actions: &[Vec<[f32; 2]>]) -> EnvStep {
 
 /// Zero actions for every agent of every team.
 pub fn idle(w: &World) -> Vec<Vec<[f32; 2]>> {
-    w.teams().iter().map(|t| vec![[0.0, 0.0]; t.n_agents]).collect()
+    w.teams()
+        .iter()
+        .map(|t| vec![[0.0, 0.0]; t.n_agents])
+        .collect()
 }
 
 pub fn agent(team: usize, index: usize) -> Entity {
