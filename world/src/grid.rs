@@ -8,6 +8,10 @@ use nalgebra::Vector2;
 
 type V2 = Vector2<f32>;
 
+/// The first k-nearest pass searches `KNN_REACH * sqrt(k) * spacing` around the query; for
+/// uniform points it then holds the k nearest about 95% of the time (Poisson tail).
+const KNN_REACH: f32 = 1.4;
+
 /// Average points per cell the cell size aims for (when the caller's minimum allows).
 const POINTS_PER_CELL: f32 = 1.0;
 
@@ -21,6 +25,9 @@ pub struct Grid {
     y1: f32,
     cell: f32,
     inv_cell: f32,
+    /// Mean distance scale between points, `sqrt(area / (pi n))`: the k-th nearest neighbour
+    /// of a uniform set lies near `sqrt(k) * spacing`.
+    spacing: f32,
     nx: usize,
     ny: usize,
     /// `start[c]..start[c+1]` are the slots of cell `c`.
@@ -70,6 +77,7 @@ impl Grid {
         self.inv_cell = 1.0 / cell;
         self.nx = ((w * self.inv_cell) as usize + 1).min(max_dim as usize + 1);
         self.ny = ((h * self.inv_cell) as usize + 1).min(max_dim as usize + 1);
+        self.spacing = ((w * h).max(cell * cell) / (std::f32::consts::PI * n as f32)).sqrt();
         self.x1 = (lo.x + self.nx as f32 * cell).max(hi.x);
         self.y1 = (lo.y + self.ny as f32 * cell).max(hi.y);
         self.fill(pos);
@@ -80,6 +88,7 @@ impl Grid {
         self.y0 = 0.0;
         self.x1 = 0.0;
         self.y1 = 0.0;
+        self.spacing = 0.0;
         self.cell = min_cell.max(f32::MIN_POSITIVE);
         self.inv_cell = 1.0 / self.cell;
         self.nx = 1;
@@ -179,7 +188,7 @@ impl Grid {
     /// The `best.capacity()` nearest points to `q` with squared distance `<= max_d2`, other than
     /// `exclude` (pass `u32::MAX` to exclude none), into `best`, nearest first.
     pub fn knn(&self, q: V2, max_d2: f32, exclude: u32, best: &mut KBest) {
-        best.clear();
+        best.items.clear();
         if self.is_empty() || best.cap == 0 {
             return;
         }
@@ -203,8 +212,30 @@ impl Grid {
     }
 
     fn knn_with(&self, q: V2, max_d2: f32, exclude: u32, sel: &mut impl Select) {
-        let (cx, cy) = (self.col(q.x) as isize, self.row(q.y) as isize);
         let slack = self.slack(q);
+        // First pass: a box expected to hold the k nearest (a few percent of queries miss).
+        let r = (KNN_REACH * self.spacing * (sel.k() as f32).sqrt()).min(max_d2.sqrt());
+        let s = r + slack;
+        let (c0, c1) = (self.col(q.x - s), self.col(q.x + s));
+        let (r0, r1) = (self.row(q.y - s), self.row(q.y + s));
+        for row in r0..=r1 {
+            self.visit_span(row * self.nx, c0, c1, q, &mut |i: u32, d2: f32| {
+                sel.offer(d2, i, i != exclude && d2 <= max_d2)
+            });
+        }
+        // Every point outside the box is farther than r.
+        let covers_grid = c0 == 0 && r0 == 0 && c1 == self.nx - 1 && r1 == self.ny - 1;
+        if covers_grid || max_d2.sqrt() <= r || sel.worst_d2() < r * r {
+            return;
+        }
+        sel.clear();
+        self.knn_rings(q, max_d2, exclude, slack, sel);
+    }
+
+    /// k-nearest by rings of cells around q's cell, stopping once no unvisited cell can hold a
+    /// closer point.
+    fn knn_rings(&self, q: V2, max_d2: f32, exclude: u32, slack: f32, sel: &mut impl Select) {
+        let (cx, cy) = (self.col(q.x) as isize, self.row(q.y) as isize);
         let mut offer = |i: u32, d2: f32| sel.offer(d2, i, i != exclude && d2 <= max_d2);
         // Rings 0 and 1 at once: three contiguous row spans.
         self.visit_block(cx, cy, 1, q, &mut offer);
@@ -333,6 +364,10 @@ fn bounds(pos: &[V2]) -> (V2, V2) {
 
 /// A running k-smallest selection over `(squared distance, index)`.
 trait Select {
+    /// How many nearest are kept.
+    fn k(&self) -> usize;
+    /// Forgets every candidate.
+    fn clear(&mut self);
     /// Offers a candidate; `ok = false` offers nothing (kept as data, not a branch).
     fn offer(&mut self, d2: f32, i: u32, ok: bool);
     /// Squared distance of the k-th best so far; infinite until k are held.
@@ -365,6 +400,14 @@ impl<const K: usize> SmallSelect<K> {
 }
 
 impl<const K: usize> Select for SmallSelect<K> {
+    fn k(&self) -> usize {
+        self.k
+    }
+
+    fn clear(&mut self) {
+        self.keys = [u64::MAX; K];
+    }
+
     #[inline(always)]
     fn offer(&mut self, d2: f32, i: u32, ok: bool) {
         let key = ((d2.to_bits() as u64) << 32) | i as u64;
@@ -390,6 +433,14 @@ impl<const K: usize> Select for SmallSelect<K> {
 }
 
 impl Select for KBest {
+    fn k(&self) -> usize {
+        self.cap
+    }
+
+    fn clear(&mut self) {
+        self.items.clear();
+    }
+
     #[inline(always)]
     fn offer(&mut self, d2: f32, i: u32, ok: bool) {
         if ok {
@@ -432,10 +483,6 @@ impl KBest {
     /// The most entries kept.
     pub fn capacity(&self) -> usize {
         self.cap
-    }
-
-    fn clear(&mut self) {
-        self.items.clear();
     }
 
     fn is_full(&self) -> bool {
