@@ -106,6 +106,16 @@ impl PhysicsConfig {
 }
 
 /// Cooperative navigation: N agents should occupy L landmarks without colliding.
+///
+/// Observation of agent i (`4 + 4*obs_agents + 4*obs_landmarks` f32, 32 at the defaults):
+/// `[vx, vy, px, py]`, then for each of the `obs_agents` nearest other agents (nearest first)
+/// `[dx, dy, dvx, dvy]` (its position and velocity minus agent i's), then for each of the
+/// `obs_landmarks` nearest landmarks `[dx, dy, dvx, dvy]` (landmarks are static: `dv = -v_i`).
+/// Missing entries are zeros. The observable field is the observed agents.
+///
+/// Reward after each step: `-d` (distance to the nearest landmark), minus `collision_penalty`
+/// when the agent touches another agent (`d < r_a + r_b`). Metrics: `mean_reward`,
+/// `collisions`, `occupied_pct` (see the crate docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavigationConfig {
@@ -189,6 +199,14 @@ impl NavigationConfig {
 }
 
 /// Cooperative pushball: agents push a heavy ball to the origin; one shared reward.
+///
+/// Observation of agent i (`8 + 4*obs_agents` f32, 48 at the defaults): `[vx, vy, px, py]`,
+/// the ball `[dx, dy, dvx, dvy]` relative to agent i, then for each of the at most `obs_agents`
+/// nearest other agents within `obs_radius` (nearest first) `[dx, dy, dvx, dvy]`; missing
+/// entries are zeros. The observable field is those observed agents.
+///
+/// Reward (every agent, after each step): `-d`, the ball centre's distance to the origin.
+/// Agents also collide with each other. Metrics: `score`, `final_distance`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PushballConfig {
@@ -278,6 +296,20 @@ impl PushballConfig {
 }
 
 /// Predator–prey: slower predators chase faster prey among static landmarks; two teams.
+///
+/// Teams: 0 = predators, 1 = prey. Observation of any agent
+/// (`4 + 4*obs_predators + 4*obs_prey + 2*obs_landmarks` f32, 40 at the defaults):
+/// `[vx, vy, px, py]`, the `obs_predators` nearest other predators and the `obs_prey` nearest
+/// other prey as `[dx, dy, dvx, dvy]`, then the `obs_landmarks` nearest landmarks as `[dx, dy]`;
+/// each block nearest first, missing entries zeros. The observable field of a predator is its
+/// observed predators, of a prey its observed prey.
+///
+/// Rewards after each step, per touching predator–prey pair (`d < r_a + r_b`): the predator
+/// gets `+catch_reward`, the prey `-catch_reward`. Each prey also gets `-f(|x|/W) - f(|y|/W)`
+/// ([`crate::predator_prey::boundary_penalty`]), `W` = `arena`: the paper's `f` is written for
+/// MPE's `[-1, 1]^2` arena, so with the arena scaled to `[-W, W]^2` it is applied to the
+/// coordinate relative to `W` (the penalty starts 90% of the way to the edge).
+/// Metrics: `predator_score`, `prey_score`, `catches`, `contact_steps`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PredatorPreyConfig {

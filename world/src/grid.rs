@@ -150,8 +150,7 @@ impl Grid {
         1e-5 * (self.cell + q.x.abs() + q.y.abs() + self.x0.abs() + self.y0.abs())
     }
 
-    /// Calls `f(index, squared distance)` for every point with squared distance `<= r*r` from `q`
-    /// (and possibly a few slightly farther: callers test their own exact condition).
+    /// Calls `f(index, squared distance)` for every point with squared distance `<= r*r` from `q`.
     #[inline]
     pub fn for_each_within(&self, q: V2, r: f32, mut f: impl FnMut(u32, f32)) {
         if self.is_empty() {
@@ -173,6 +172,53 @@ impl Grid {
                     }
                 },
             );
+        }
+    }
+
+    /// Calls `f(a, b, squared distance)` once for every unordered pair of distinct points with
+    /// squared distance `<= r*r`. Needs `r` below the cell size (build with `min_cell > r`), so a
+    /// pair lies in one cell or two adjacent ones: each cell is paired with itself, its right
+    /// neighbour and the three cells above (a half shell).
+    pub fn for_each_pair_within(&self, r: f32, mut f: impl FnMut(u32, u32, f32)) {
+        debug_assert!(
+            self.is_empty() || r < self.cell,
+            "pair radius {r} >= cell {}",
+            self.cell
+        );
+        let r2 = r * r;
+        let (nx, ny) = (self.nx, self.ny);
+        for y in 0..ny {
+            for x in 0..nx {
+                let c = y * nx + x;
+                let (s0, s1) = (self.start[c] as usize, self.start[c + 1] as usize);
+                if s0 == s1 {
+                    continue;
+                }
+                // This cell and its right neighbour are contiguous slots.
+                let same_row_end = self.start[if x + 1 < nx { c + 2 } else { c + 1 }] as usize;
+                let above = (y + 1 < ny).then(|| {
+                    let base = (y + 1) * nx;
+                    let (a, b) = (x.saturating_sub(1), (x + 1).min(nx - 1));
+                    (
+                        self.start[base + a] as usize,
+                        self.start[base + b + 1] as usize,
+                    )
+                });
+                for s in s0..s1 {
+                    let (sx, sy) = (self.px[s], self.py[s]);
+                    let mut pair = |t: usize| {
+                        let (dx, dy) = (self.px[t] - sx, self.py[t] - sy);
+                        let d2 = dx * dx + dy * dy;
+                        if d2 <= r2 {
+                            f(self.index[s], self.index[t], d2);
+                        }
+                    };
+                    (s + 1..same_row_end).for_each(&mut pair);
+                    if let Some((a, b)) = above {
+                        (a..b).for_each(&mut pair);
+                    }
+                }
+            }
         }
     }
 

@@ -7,8 +7,8 @@
 //! than `r_a + r_b + 20k` are skipped); then `v <- v (1 - damping) + F/m dt`, `|v|` clipped to
 //! `max_speed`, `p <- p + v dt`. Rewards and observations are computed on the new state.
 //!
-//! Observation layouts: [`navigation`](crate::config::NavigationConfig) (32 at the defaults),
-//! pushball (48), predator_prey (40); each module's documentation gives the exact order.
+//! Observation layouts: [`NavigationConfig`] (32 at the defaults), [`PushballConfig`] (48),
+//! [`PredatorPreyConfig`] (40); each config's documentation gives the exact order.
 //! In short, every observation starts `[vx, vy, px, py]`, then blocks of nearest entities
 //! (nearest first, ties by lower index) as `[dx, dy, dvx, dvy]` relative to the observer
 //! (landmarks in predator_prey as `[dx, dy]`), zero-padded when fewer exist.

@@ -111,7 +111,8 @@ pub(crate) struct Contacts {
     pub touching: Vec<(u32, u32)>,
     /// Touching pairs of the previous state, for contact onsets.
     pub prev_touching: Vec<(u32, u32)>,
-    scratch: Vec<(u32, f32)>,
+    /// Candidate pairs `(a << 32 | b, d2)` of the current search, before sorting.
+    found: Vec<(u64, f32)>,
 }
 
 /// Running sums of one episode.
@@ -463,7 +464,8 @@ impl World {
     pub(crate) fn refresh(&mut self) {
         let margin = CUTOFF_MARGINS * self.phys.contact_margin;
         for (team, range) in self.team_range.iter().enumerate() {
-            let min_cell = 2.0 * self.team_radius[team] + margin;
+            // Strictly wider than the pair cutoff, as `for_each_pair_within` needs.
+            let min_cell = (2.0 * self.team_radius[team] + margin) * 1.001;
             self.grids[team].build(&self.bodies.pos[range.clone()], min_cell);
         }
         self.find_contacts(margin);
@@ -473,35 +475,40 @@ impl World {
     /// Agent pairs within the force cutoff and touching pairs, both sorted by (a, b).
     fn find_contacts(&mut self, margin: f32) {
         let c = &mut self.contacts;
+        c.found.clear();
+        let pos = &self.bodies.pos;
+        let radius = &self.bodies.radius;
+        let key = |a: usize, b: usize| ((a as u64) << 32) | b as u64;
+        for (ti, range) in self.team_range.iter().enumerate() {
+            // A team's agents share one radius, so one cutoff serves all its pairs.
+            let base = range.start;
+            let cut = 2.0 * self.team_radius[ti] + margin;
+            self.grids[ti].for_each_pair_within(cut, |a, b, d2| {
+                let (a, b) = (base + a.min(b) as usize, base + a.max(b) as usize);
+                c.found.push((key(a, b), d2));
+            });
+            for tj in ti + 1..self.team_range.len() {
+                let base_j = self.team_range[tj].start;
+                for i in range.clone() {
+                    let reach = radius[i] + self.team_radius[tj] + margin;
+                    self.grids[tj].for_each_within(pos[i], reach, |lj, d2| {
+                        c.found.push((key(i, base_j + lj as usize), d2));
+                    });
+                }
+            }
+        }
+        c.found.sort_unstable_by_key(|e| e.0);
         c.pairs.clear();
         c.touching.clear();
         self.touch_count.fill(0);
-        let pos = &self.bodies.pos;
-        let radius = &self.bodies.radius;
-        for (ti, range) in self.team_range.iter().enumerate() {
-            for i in range.clone() {
-                c.scratch.clear();
-                for tj in ti..self.team_range.len() {
-                    let base = self.team_range[tj].start;
-                    let reach = radius[i] + self.team_radius[tj] + margin;
-                    self.grids[tj].for_each_within(pos[i], reach, |lj, d2| {
-                        let j = base + lj as usize;
-                        let cut = radius[i] + radius[j] + margin;
-                        if j > i && d2 <= cut * cut {
-                            c.scratch.push((j as u32, d2));
-                        }
-                    });
-                }
-                c.scratch.sort_unstable_by_key(|e| e.0);
-                for &(j, d2) in &c.scratch {
-                    c.pairs.push((i as u32, j));
-                    let dmin = radius[i] + radius[j as usize];
-                    if d2 < dmin * dmin {
-                        c.touching.push((i as u32, j));
-                        self.touch_count[i] += 1;
-                        self.touch_count[j as usize] += 1;
-                    }
-                }
+        for &(k, d2) in &c.found {
+            let (a, b) = ((k >> 32) as u32, k as u32);
+            c.pairs.push((a, b));
+            let dmin = radius[a as usize] + radius[b as usize];
+            if d2 < dmin * dmin {
+                c.touching.push((a, b));
+                self.touch_count[a as usize] += 1;
+                self.touch_count[b as usize] += 1;
             }
         }
     }

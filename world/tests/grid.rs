@@ -86,6 +86,35 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    #[test]
+    fn pair_search_equals_brute_force(
+        n in prop_oneof![0usize..20, 20usize..300, 900usize..=1000],
+        shape in 0u8..6,
+        seed in any::<u64>(),
+        r in 0.001f32..0.3,
+    ) {
+        let pts = points(n, shape, seed);
+        let mut grid = Grid::default();
+        grid.build(&pts, r * 1.001);
+        let mut got = Vec::new();
+        grid.for_each_pair_within(r, |a, b, d| got.push((a.min(b), a.max(b), d)));
+        got.sort_by_key(|e| (e.0, e.1));
+        let mut want = Vec::new();
+        for a in 0..n {
+            for b in a + 1..n {
+                let d = d2(pts[a], pts[b]);
+                if d <= r * r {
+                    want.push((a as u32, b as u32, d));
+                }
+            }
+        }
+        prop_assert_eq!(got, want);
+    }
+}
+
 #[test]
 fn rebuilding_reuses_the_grid_for_moved_points() {
     let mut grid = Grid::default();
