@@ -101,3 +101,10 @@ fn scale_settings_run_with_finite_observations() {
         assert!(v.fields(0, 0).iter().all(|f| f.len() == 3));
     }
 }
+
+#[test]
+fn worlds_can_move_to_another_thread() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<VecWorld>();
+    send_sync::<VecStep>();
+}
