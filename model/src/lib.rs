@@ -1,1 +1,27 @@
-//! placeholder
+//! ATOC's networks and communication for one team: actor (μ_I, bi-LSTM channel g, μ_II),
+//! critic, attention unit, grouping, ΔQ and the CommNet/BiCNet/DDPG baselines, on burn 0.22.
+//! Plain arrays in, tensors or arrays out; nothing here knows about Zenoh or the world.
+
+pub mod channel;
+pub mod config;
+pub mod delta_q;
+pub mod device;
+pub mod grouping;
+pub mod nets;
+pub mod plan;
+pub mod weights;
+
+pub use burn;
+pub use channel::Channel;
+pub use config::{ConfigError, Method, ModelConfig, UnknownMethod};
+pub use delta_q::delta_q;
+#[cfg(feature = "cuda")]
+pub use device::cuda_device;
+pub use device::{cpu_device, tensor2, to_vec};
+pub use grouping::{Group, comm_matrix, communicating, form_groups, groups_threshold};
+pub use nets::{ActorNet, Attention, Critic, Encoder, PolicyHead, TeamNets};
+pub use plan::{CommPlan, GroupPlan, MeanPlan, PlanError};
+pub use weights::{
+    NamedTensor, WeightsError, export_named, from_safetensors_bytes, import_named,
+    load_safetensors, save_safetensors, strip_prefix, to_safetensors_bytes,
+};

@@ -1,0 +1,140 @@
+//! Network sizes and the training method: what the learner and the actor must agree on.
+
+use std::fmt;
+use std::str::FromStr;
+
+/// Sizes of one team's networks. Defaults are the paper's (DESIGN.md "Model").
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ModelConfig {
+    /// Observation size per agent (set by the scenario).
+    pub obs_dim: usize,
+    /// Action size per agent (2 for the particle world).
+    pub act_dim: usize,
+    /// Thought `h` size, output of actor part I and of the channel.
+    pub thought_dim: usize,
+    /// Hidden layer of actor part I.
+    pub encoder_hidden: usize,
+    /// The two hidden layers of actor part II.
+    pub policy_hidden: [usize; 2],
+    /// The two hidden layers of the critic.
+    pub critic_hidden: [usize; 2],
+    /// Hidden layer of the attention unit.
+    pub attention_hidden: usize,
+    /// LSTM units per direction; the channel output (2 × this) replaces the thought.
+    pub lstm_hidden: usize,
+}
+
+/// Upper bound on every layer size; far above anything sensible, it only catches garbage input.
+pub const MAX_LAYER: usize = 1 << 16;
+
+/// A config field out of its allowed range.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("model config: {field} = {value} is invalid: {allowed}")]
+pub struct ConfigError {
+    pub field: &'static str,
+    pub value: String,
+    pub allowed: String,
+}
+
+impl ModelConfig {
+    /// The paper's sizes for the given observation and action sizes.
+    pub fn new(obs_dim: usize, act_dim: usize) -> Self {
+        Self {
+            obs_dim,
+            act_dim,
+            thought_dim: 128,
+            encoder_hidden: 256,
+            policy_hidden: [256, 128],
+            critic_hidden: [512, 256],
+            attention_hidden: 64,
+            lstm_hidden: 64,
+        }
+    }
+
+    /// Checks every size is in `1..=MAX_LAYER` and that the channel output fits the thought.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let sizes = [
+            ("obs_dim", self.obs_dim),
+            ("act_dim", self.act_dim),
+            ("thought_dim", self.thought_dim),
+            ("encoder_hidden", self.encoder_hidden),
+            ("policy_hidden[0]", self.policy_hidden[0]),
+            ("policy_hidden[1]", self.policy_hidden[1]),
+            ("critic_hidden[0]", self.critic_hidden[0]),
+            ("critic_hidden[1]", self.critic_hidden[1]),
+            ("attention_hidden", self.attention_hidden),
+            ("lstm_hidden", self.lstm_hidden),
+        ];
+        for (field, value) in sizes {
+            if !(1..=MAX_LAYER).contains(&value) {
+                return Err(ConfigError {
+                    field,
+                    value: value.to_string(),
+                    allowed: format!("must be in 1..={MAX_LAYER}"),
+                });
+            }
+        }
+        // An agent in several groups feeds its channel output back in as a thought.
+        if 2 * self.lstm_hidden != self.thought_dim {
+            return Err(ConfigError {
+                field: "lstm_hidden",
+                value: self.lstm_hidden.to_string(),
+                allowed: format!(
+                    "must be thought_dim / 2 = {} (the bi-LSTM output replaces the thought)",
+                    self.thought_dim as f64 / 2.0
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Which algorithm a team's networks implement. All share actor and critic; they differ in how
+/// the integrated thought `h̃` is made. "ATOC w/o comm" is `Atoc` run with `CommPlan::none()`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    Atoc,
+    Ddpg,
+    CommNet,
+    BiCNet,
+}
+
+impl Method {
+    pub const ALL: [Method; 4] = [Method::Atoc, Method::Ddpg, Method::CommNet, Method::BiCNet];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Method::Atoc => "atoc",
+            Method::Ddpg => "ddpg",
+            Method::CommNet => "commnet",
+            Method::BiCNet => "bicnet",
+        }
+    }
+
+    /// Whether the method uses the attention unit and dynamic groups.
+    pub fn uses_attention(self) -> bool {
+        self == Method::Atoc
+    }
+}
+
+impl fmt::Display for Method {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// An unknown method name.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown method {0:?}: expected one of atoc, ddpg, commnet, bicnet")]
+pub struct UnknownMethod(pub String);
+
+impl FromStr for Method {
+    type Err = UnknownMethod;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Method::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| UnknownMethod(s.to_string()))
+    }
+}

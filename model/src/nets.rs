@@ -1,0 +1,203 @@
+//! The networks of one team (DESIGN.md "Model"). The same types run with and without autodiff:
+//! build them on `cpu_device().autodiff()` to train, call `.valid()` to act.
+
+use burn::module::Module;
+use burn::nn::{Linear, LinearConfig};
+use burn::tensor::activation::{relu, sigmoid, tanh};
+use burn::tensor::{Device, Tensor};
+
+use crate::channel::Channel;
+use crate::config::ModelConfig;
+use crate::grouping::Group;
+use crate::plan::CommPlan;
+
+/// Actor part I, `μ_I`: observation -> thought `h` (ReLU).
+#[derive(Module, Debug)]
+pub struct Encoder {
+    pub l1: Linear,
+    pub l2: Linear,
+}
+
+/// Actor part II, `μ_II`: concat(h, h̃) -> action in [-1, 1].
+#[derive(Module, Debug)]
+pub struct PolicyHead {
+    pub l1: Linear,
+    pub l2: Linear,
+    pub l3: Linear,
+}
+
+#[derive(Module, Debug)]
+pub struct ActorNet {
+    pub encoder: Encoder,
+    pub channel: Channel,
+    pub policy: PolicyHead,
+}
+
+/// `Q(o, a)` per agent.
+#[derive(Module, Debug)]
+pub struct Critic {
+    pub l1: Linear,
+    pub l2: Linear,
+    pub l3: Linear,
+}
+
+/// The attention unit: thought -> probability that the agent's field needs communication.
+#[derive(Module, Debug)]
+pub struct Attention {
+    pub l1: Linear,
+    pub l2: Linear,
+}
+
+/// Everything one team shares; exported weights are named `actor.…`, `critic.…`, `attention.…`.
+#[derive(Module, Debug)]
+pub struct TeamNets {
+    pub actor: ActorNet,
+    pub critic: Critic,
+    pub attention: Attention,
+}
+
+fn linear(d_in: usize, d_out: usize, device: &Device) -> Linear {
+    LinearConfig::new(d_in, d_out).init(device)
+}
+
+/// # Panics
+/// All constructors panic on an invalid config (see `ModelConfig::validate`), naming the field.
+fn checked(cfg: &ModelConfig) {
+    if let Err(e) = cfg.validate() {
+        panic!("{e}");
+    }
+}
+
+impl ActorNet {
+    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+        checked(cfg);
+        Self {
+            encoder: Encoder {
+                l1: linear(cfg.obs_dim, cfg.encoder_hidden, device),
+                l2: linear(cfg.encoder_hidden, cfg.thought_dim, device),
+            },
+            channel: Channel::new(cfg.thought_dim, cfg.lstm_hidden, device),
+            policy: PolicyHead {
+                l1: linear(2 * cfg.thought_dim, cfg.policy_hidden[0], device),
+                l2: linear(cfg.policy_hidden[0], cfg.policy_hidden[1], device),
+                l3: linear(cfg.policy_hidden[1], cfg.act_dim, device),
+            },
+        }
+    }
+
+    /// `h = μ_I(o)`, `[B, thought]`.
+    pub fn thoughts(&self, obs: Tensor<2>) -> Tensor<2> {
+        relu(self.encoder.l2.forward(relu(self.encoder.l1.forward(obs))))
+    }
+
+    /// `h̃` for every row, `[B, thought]`; rows the plan leaves out keep `h̃ = h`.
+    ///
+    /// # Panics
+    /// If a group plan was built for a different number of rows than `h` has.
+    pub fn integrate(&self, h: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
+        match plan {
+            CommPlan::None => h,
+            CommPlan::Groups(p) | CommPlan::Sequence(p) => {
+                let rows = h.dims()[0];
+                assert_eq!(rows, p.n_rows(), "plan built for {} rows, got {rows}", p.n_rows());
+                if p.n_waves() == 0 {
+                    return h;
+                }
+                let t = p.tensors(&h.device());
+                let mut bank = h;
+                for w in &t.waves {
+                    let out = self.channel.integrate_wave(bank.clone(), w);
+                    bank = Tensor::cat(vec![bank, out], 0);
+                }
+                bank.select(0, t.final_loc)
+            }
+            CommPlan::Mean(p) => {
+                let t = p.tensors(h.dims()[0], &h.device());
+                let sums = t.membership.matmul(h.clone()).select(0, t.segment_of);
+                (sums - h.clone()) * t.a + h * t.b
+            }
+        }
+    }
+
+    /// The reference semantics of `integrate` for groups: one group at a time, in order, each
+    /// member entering with its latest `h̃`. Slow (one channel call per group); for tests and
+    /// for reading.
+    pub fn integrate_one_by_one(&self, h: Tensor<2>, groups: &[Group]) -> Tensor<2> {
+        if groups.is_empty() {
+            return h;
+        }
+        let mut rows: Vec<Tensor<2>> = h.iter_dim(0).collect();
+        for g in groups {
+            let x = Tensor::cat(g.members.iter().map(|&m| rows[m].clone()).collect(), 0);
+            let out = self.channel.run_single(x);
+            for (p, &m) in g.members.iter().enumerate() {
+                rows[m] = out.clone().narrow(0, p, 1);
+            }
+        }
+        Tensor::cat(rows, 0)
+    }
+
+    /// `a = μ_II(h, h̃)`, `[B, act]`.
+    pub fn policy(&self, h: Tensor<2>, h_tilde: Tensor<2>) -> Tensor<2> {
+        let x = Tensor::cat(vec![h, h_tilde], 1);
+        let x = relu(self.policy.l1.forward(x));
+        let x = relu(self.policy.l2.forward(x));
+        tanh(self.policy.l3.forward(x))
+    }
+
+    /// Thoughts, channel and policy in one call (noise-free actions).
+    pub fn act(&self, obs: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
+        let h = self.thoughts(obs);
+        let h_tilde = self.integrate(h.clone(), plan);
+        self.policy(h, h_tilde)
+    }
+}
+
+impl Critic {
+    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+        checked(cfg);
+        Self {
+            l1: linear(cfg.obs_dim + cfg.act_dim, cfg.critic_hidden[0], device),
+            l2: linear(cfg.critic_hidden[0], cfg.critic_hidden[1], device),
+            l3: linear(cfg.critic_hidden[1], 1, device),
+        }
+    }
+
+    /// `Q(o, a)`, `[B, 1]`.
+    pub fn q(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2> {
+        let x = Tensor::cat(vec![obs, act], 1);
+        let x = relu(self.l1.forward(x));
+        let x = relu(self.l2.forward(x));
+        self.l3.forward(x)
+    }
+}
+
+impl Attention {
+    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+        checked(cfg);
+        Self {
+            l1: linear(cfg.thought_dim, cfg.attention_hidden, device),
+            l2: linear(cfg.attention_hidden, 1, device),
+        }
+    }
+
+    /// Pre-sigmoid scores, `[B, 1]` (train with BCE-with-logits for numerical stability).
+    pub fn logits(&self, h: Tensor<2>) -> Tensor<2> {
+        self.l2.forward(relu(self.l1.forward(h)))
+    }
+
+    /// Communication probabilities `p`, `[B, 1]`.
+    pub fn probs(&self, h: Tensor<2>) -> Tensor<2> {
+        sigmoid(self.logits(h))
+    }
+}
+
+impl TeamNets {
+    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+        Self {
+            actor: ActorNet::new(cfg, device),
+            critic: Critic::new(cfg, device),
+            attention: Attention::new(cfg, device),
+        }
+    }
+}

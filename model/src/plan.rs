@@ -1,0 +1,346 @@
+//! How thoughts are integrated for a batch of rows: the groups scheduled into waves, with the
+//! index tensors precomputed once and reused for every forward pass on the same device.
+
+use std::ops::Range;
+use std::sync::OnceLock;
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+
+use crate::channel::WaveTensors;
+use crate::device::index_tensor;
+use crate::grouping::Group;
+
+/// A group list that cannot run through the channel.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PlanError {
+    #[error("group {group} is empty")]
+    EmptyGroup { group: usize },
+    #[error("group {group}: member {member} out of range 0..{n_rows}")]
+    MemberOutOfRange { group: usize, member: usize, n_rows: usize },
+    #[error("group {group}: member {member} appears twice")]
+    DuplicateMember { group: usize, member: usize },
+    #[error("segment {segment} = {start}..{end} is not inside 0..{n_rows}")]
+    BadSegment { segment: usize, start: usize, end: usize, n_rows: usize },
+    #[error("segment {segment} overlaps an earlier segment")]
+    OverlappingSegments { segment: usize },
+}
+
+/// How `h̃` is made from `h` for a batch of rows. Row indices are global: a learner batch stacks
+/// many joint steps, each step's groups offset by the step's first row.
+#[derive(Debug, Clone)]
+pub enum CommPlan {
+    /// No communication: `h̃ = h` (DDPG, "ATOC w/o comm").
+    None,
+    /// ATOC: the ordered groups through the bi-LSTM with the paper's sequential semantics.
+    Groups(GroupPlan),
+    /// CommNet: `h̃_i` = mean of the other rows' thoughts in i's segment.
+    Mean(MeanPlan),
+    /// BiCNet: the bi-LSTM over each segment in index order.
+    Sequence(GroupPlan),
+}
+
+impl CommPlan {
+    pub fn none() -> Self {
+        CommPlan::None
+    }
+
+    /// The ATOC plan for `groups` over `n_rows` rows.
+    ///
+    /// # Panics
+    /// On an invalid group list; `try_groups` returns the error instead.
+    pub fn groups(groups: &[Group], n_rows: usize) -> Self {
+        Self::try_groups(groups, n_rows).unwrap_or_else(|e| panic!("CommPlan::groups: {e}"))
+    }
+
+    pub fn try_groups(groups: &[Group], n_rows: usize) -> Result<Self, PlanError> {
+        Ok(CommPlan::Groups(GroupPlan::new(groups, n_rows)?))
+    }
+
+    /// The CommNet plan: rows outside every segment (and single-row segments) keep `h̃ = h`.
+    ///
+    /// # Panics
+    /// If segments overlap; `try_commnet` returns the error instead.
+    pub fn commnet(segments: Vec<Range<usize>>) -> Self {
+        Self::try_commnet(segments).unwrap_or_else(|e| panic!("CommPlan::commnet: {e}"))
+    }
+
+    pub fn try_commnet(segments: Vec<Range<usize>>) -> Result<Self, PlanError> {
+        check_segments(&segments, usize::MAX)?;
+        Ok(CommPlan::Mean(MeanPlan { segments, cache: OnceLock::new() }))
+    }
+
+    /// The BiCNet plan: each segment is one sequence in index order; `n_rows` is the batch size.
+    ///
+    /// # Panics
+    /// If a segment is empty, overlaps another or ends past `n_rows`.
+    pub fn bicnet(segments: Vec<Range<usize>>, n_rows: usize) -> Self {
+        Self::try_bicnet(segments, n_rows).unwrap_or_else(|e| panic!("CommPlan::bicnet: {e}"))
+    }
+
+    pub fn try_bicnet(segments: Vec<Range<usize>>, n_rows: usize) -> Result<Self, PlanError> {
+        check_segments(&segments, n_rows)?;
+        let groups: Vec<Group> = segments
+            .into_iter()
+            .filter(|s| !s.is_empty())
+            .map(|s| Group::from_members(s.collect()))
+            .collect();
+        Ok(CommPlan::Sequence(GroupPlan::new(&groups, n_rows)?))
+    }
+
+    /// Whether this plan leaves every row's thought unchanged.
+    pub fn is_none(&self) -> bool {
+        match self {
+            CommPlan::None => true,
+            CommPlan::Groups(p) | CommPlan::Sequence(p) => p.waves.is_empty(),
+            CommPlan::Mean(p) => p.segments.iter().all(|s| s.len() < 2),
+        }
+    }
+}
+
+fn check_segments(segments: &[Range<usize>], n_rows: usize) -> Result<(), PlanError> {
+    let mut sorted: Vec<(usize, &Range<usize>)> = segments.iter().enumerate().collect();
+    sorted.sort_by_key(|(_, s)| s.start);
+    for (k, (i, s)) in sorted.iter().enumerate() {
+        if s.start > s.end || s.end > n_rows {
+            return Err(PlanError::BadSegment {
+                segment: *i,
+                start: s.start,
+                end: s.end,
+                n_rows,
+            });
+        }
+        if k > 0 && sorted[k - 1].1.end > s.start {
+            return Err(PlanError::OverlappingSegments { segment: (*i).max(sorted[k - 1].0) });
+        }
+    }
+    Ok(())
+}
+
+/// One wave of disjoint groups, as plain indices.
+#[derive(Debug, Clone)]
+struct Wave {
+    /// Bank rows feeding `[direction][step][group]`.
+    input: Vec<usize>,
+    fwd_out: Vec<usize>,
+    bwd_out: Vec<usize>,
+    steps: usize,
+    groups: usize,
+}
+
+/// Groups scheduled into waves. The bank of thoughts starts as `h` (rows `0..n_rows`); each wave
+/// appends its members' outputs, and every position reads the row's latest entry.
+#[derive(Debug)]
+pub struct GroupPlan {
+    n_rows: usize,
+    groups: Vec<Group>,
+    waves: Vec<Wave>,
+    /// Bank row holding each row's final `h̃`.
+    final_loc: Vec<usize>,
+    cache: OnceLock<(Device, PlanTensors)>,
+}
+
+impl Clone for GroupPlan {
+    fn clone(&self) -> Self {
+        Self {
+            n_rows: self.n_rows,
+            groups: self.groups.clone(),
+            waves: self.waves.clone(),
+            final_loc: self.final_loc.clone(),
+            cache: OnceLock::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct PlanTensors {
+    pub waves: Vec<WaveTensors>,
+    pub final_loc: Tensor<1, Int>,
+}
+
+impl GroupPlan {
+    fn new(groups: &[Group], n_rows: usize) -> Result<Self, PlanError> {
+        validate_groups(groups, n_rows)?;
+        let wave_of = schedule(groups, n_rows);
+        let n_waves = wave_of.iter().map(|&w| w + 1).max().unwrap_or(0);
+        let mut loc: Vec<usize> = (0..n_rows).collect();
+        let mut bank_rows = n_rows;
+        let mut waves = Vec::with_capacity(n_waves);
+        for w in 0..n_waves {
+            let members: Vec<&Group> =
+                groups.iter().zip(&wave_of).filter(|&(_, &gw)| gw == w).map(|(g, _)| g).collect();
+            let wave = build_wave(&members, &loc);
+            // Outputs land after the current bank in member order.
+            for (k, &row) in members.iter().flat_map(|g| g.members.iter()).enumerate() {
+                loc[row] = bank_rows + k;
+            }
+            bank_rows += wave.fwd_out.len();
+            waves.push(wave);
+        }
+        Ok(Self {
+            n_rows,
+            groups: groups.to_vec(),
+            waves,
+            final_loc: loc,
+            cache: OnceLock::new(),
+        })
+    }
+
+    pub fn n_rows(&self) -> usize {
+        self.n_rows
+    }
+
+    /// The groups in processing order.
+    pub fn groups(&self) -> &[Group] {
+        &self.groups
+    }
+
+    /// How many batched channel calls a forward pass makes.
+    pub fn n_waves(&self) -> usize {
+        self.waves.len()
+    }
+
+    /// The index tensors on `device`, cached for the first device asked for.
+    pub(crate) fn tensors(&self, device: &Device) -> PlanTensors {
+        let (cached_dev, cached) = self.cache.get_or_init(|| (device.clone(), self.build(device)));
+        if cached_dev == device { cached.clone() } else { self.build(device) }
+    }
+
+    fn build(&self, device: &Device) -> PlanTensors {
+        let waves = self
+            .waves
+            .iter()
+            .map(|w| WaveTensors {
+                input: index_tensor(&w.input, device),
+                fwd_out: index_tensor(&w.fwd_out, device),
+                bwd_out: index_tensor(&w.bwd_out, device),
+                steps: w.steps,
+                groups: w.groups,
+            })
+            .collect();
+        PlanTensors { waves, final_loc: index_tensor(&self.final_loc, device) }
+    }
+}
+
+fn validate_groups(groups: &[Group], n_rows: usize) -> Result<(), PlanError> {
+    let mut stamp = vec![usize::MAX; n_rows];
+    for (gi, g) in groups.iter().enumerate() {
+        if g.members.is_empty() {
+            return Err(PlanError::EmptyGroup { group: gi });
+        }
+        for &m in &g.members {
+            if m >= n_rows {
+                return Err(PlanError::MemberOutOfRange { group: gi, member: m, n_rows });
+            }
+            if stamp[m] == gi {
+                return Err(PlanError::DuplicateMember { group: gi, member: m });
+            }
+            stamp[m] = gi;
+        }
+    }
+    Ok(())
+}
+
+/// A group goes into the first wave after every earlier group it shares a row with, so a wave's
+/// groups are disjoint and each row meets its groups in their original order.
+fn schedule(groups: &[Group], n_rows: usize) -> Vec<usize> {
+    let mut next_free = vec![0usize; n_rows];
+    groups
+        .iter()
+        .map(|g| {
+            let w = g.members.iter().map(|&m| next_free[m]).max().unwrap_or(0);
+            for &m in &g.members {
+                next_free[m] = w + 1;
+            }
+            w
+        })
+        .collect()
+}
+
+/// Padded, time-major index layout of one wave (see `Channel::run_wave`).
+fn build_wave(groups: &[&Group], loc: &[usize]) -> Wave {
+    let n_groups = groups.len();
+    let steps = groups.iter().map(|g| g.len()).max().unwrap_or(0);
+    // Padding reads bank row 0: its outputs come after every real step and are never read.
+    let mut input = vec![0usize; 2 * steps * n_groups];
+    let mut fwd_out = Vec::new();
+    let mut bwd_out = Vec::new();
+    let block = steps * n_groups;
+    for (gi, g) in groups.iter().enumerate() {
+        let n = g.len();
+        for (p, &row) in g.members.iter().enumerate() {
+            input[p * n_groups + gi] = loc[row];
+            input[block + (n - 1 - p) * n_groups + gi] = loc[row];
+            fwd_out.push(p * n_groups + gi);
+            bwd_out.push(block + (n - 1 - p) * n_groups + gi);
+        }
+    }
+    Wave { input, fwd_out, bwd_out, steps, groups: n_groups }
+}
+
+/// CommNet segments and their cached averaging tensors.
+#[derive(Debug)]
+pub struct MeanPlan {
+    segments: Vec<Range<usize>>,
+    cache: OnceLock<(Device, usize, MeanTensors)>,
+}
+
+impl Clone for MeanPlan {
+    fn clone(&self) -> Self {
+        Self { segments: self.segments.clone(), cache: OnceLock::new() }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub(crate) struct MeanTensors {
+    /// `[segments, rows]` one-hot membership: `sum = S · h`.
+    pub membership: Tensor<2>,
+    /// Segment of each row (0 where the row is outside every segment; its weight is then 0).
+    pub segment_of: Tensor<1, Int>,
+    /// `1/(n-1)` for rows of segments of n ≥ 2, else 0: `h̃ = (sum - h)·a + h·b`.
+    pub a: Tensor<2>,
+    /// 1 for rows that do not communicate, else 0.
+    pub b: Tensor<2>,
+}
+
+impl MeanPlan {
+    pub fn segments(&self) -> &[Range<usize>] {
+        &self.segments
+    }
+
+    pub(crate) fn tensors(&self, n_rows: usize, device: &Device) -> MeanTensors {
+        let (d, n, t) =
+            self.cache.get_or_init(|| (device.clone(), n_rows, self.build(n_rows, device)));
+        if d == device && *n == n_rows { t.clone() } else { self.build(n_rows, device) }
+    }
+
+    fn build(&self, n_rows: usize, device: &Device) -> MeanTensors {
+        let n_seg = self.segments.len().max(1);
+        let mut membership = vec![0f32; n_seg * n_rows];
+        let mut segment_of = vec![0usize; n_rows];
+        let mut a = vec![0f32; n_rows];
+        let mut b = vec![1f32; n_rows];
+        for (si, s) in self.segments.iter().enumerate() {
+            assert!(
+                s.end <= n_rows,
+                "CommNet segment {si} = {}..{} past the batch's {n_rows} rows",
+                s.start,
+                s.end
+            );
+            for r in s.clone() {
+                membership[si * n_rows + r] = 1.0;
+                segment_of[r] = si;
+                if s.len() >= 2 {
+                    a[r] = 1.0 / (s.len() - 1) as f32;
+                    b[r] = 0.0;
+                }
+            }
+        }
+        let col = |v: Vec<f32>| Tensor::from_data(TensorData::new(v, [n_rows, 1]), device);
+        MeanTensors {
+            membership: Tensor::from_data(TensorData::new(membership, [n_seg, n_rows]), device),
+            segment_of: index_tensor(&segment_of, device),
+            a: col(a),
+            b: col(b),
+        }
+    }
+}

@@ -1,0 +1,137 @@
+//! Gradients flow where the paper says: an initiator's action depends on a collaborator's
+//! observation through μ_I, the channel and μ_II — and not at all without communication.
+
+mod common;
+
+use atoc_model::{ActorNet, CommPlan, Critic, Group, cpu_device, tensor2, to_vec};
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::tensor::{Gradients, Tensor};
+use common::{rand_vec, rng, small_cfg};
+
+const N: usize = 4;
+
+/// d(sum of initiator 0's action) / d(obs), `[N, obs_dim]`, by autodiff.
+fn action_grad(actor: &ActorNet, obs: &[f32], plan: &CommPlan) -> Vec<f32> {
+    let dev = cpu_device().autodiff();
+    let cfg = small_cfg();
+    let o = tensor2(obs, N, cfg.obs_dim, &dev).require_grad();
+    let a = actor.act(o.clone(), plan);
+    let loss = a.narrow(0, 0, 1).sum();
+    let grads = loss.backward();
+    to_vec(o.grad(&grads).expect("obs gradient"))
+}
+
+/// The same derivative by central differences on the plain-device copy of the actor, in f64.
+fn action_grad_fd(actor: &ActorNet, obs: &[f32], plan: &CommPlan, row: usize) -> Vec<f64> {
+    let dev = cpu_device();
+    let cfg = small_cfg();
+    let f = |o: &[f32]| -> f64 {
+        let a = to_vec(actor.act(tensor2(o, N, cfg.obs_dim, &dev), plan));
+        a[..cfg.act_dim].iter().map(|&v| v as f64).sum()
+    };
+    let eps = 1e-2f32;
+    (0..cfg.obs_dim)
+        .map(|k| {
+            let i = row * cfg.obs_dim + k;
+            let (mut up, mut down) = (obs.to_vec(), obs.to_vec());
+            up[i] += eps;
+            down[i] -= eps;
+            (f(&up) - f(&down)) / (2.0 * eps as f64)
+        })
+        .collect()
+}
+
+#[test]
+fn initiator_action_depends_on_collaborator_observation_as_finite_differences_say() {
+    let cfg = small_cfg();
+    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let mut r = rng(21);
+    let obs = rand_vec(&mut r, N * cfg.obs_dim);
+    // Initiator 0 with collaborators 2 and 1; agent 3 is outside.
+    let plan = CommPlan::groups(&[Group::from_members(vec![0, 2, 1])], N);
+    let grad = action_grad(&actor, &obs, &plan);
+    let plain = actor.valid();
+    for row in [1, 2] {
+        let g = &grad[row * cfg.obs_dim..(row + 1) * cfg.obs_dim];
+        assert!(g.iter().any(|v| v.abs() > 1e-6), "collaborator {row}: zero gradient {g:?}");
+        let fd = action_grad_fd(&plain, &obs, &plan, row);
+        for (k, (&a, &n)) in g.iter().zip(&fd).enumerate() {
+            let tol = 2e-3 + 2e-2 * n.abs();
+            assert!((a as f64 - n).abs() < tol, "row {row} dim {k}: autodiff {a} vs fd {n}");
+        }
+    }
+    let outside = &grad[3 * cfg.obs_dim..];
+    assert!(outside.iter().all(|&v| v == 0.0), "agent 3 is in no group: {outside:?}");
+}
+
+#[test]
+fn without_communication_the_gradient_is_exactly_zero() {
+    let cfg = small_cfg();
+    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let mut r = rng(22);
+    let obs = rand_vec(&mut r, N * cfg.obs_dim);
+    for plan in [CommPlan::none(), CommPlan::groups(&[Group::from_members(vec![1, 2])], N)] {
+        let grad = action_grad(&actor, &obs, &plan);
+        assert!(grad[..cfg.obs_dim].iter().any(|&v| v != 0.0), "own observation matters");
+        assert!(grad[cfg.obs_dim..].iter().all(|&v| v == 0.0), "{grad:?}");
+    }
+}
+
+struct GradCheck<'a> {
+    grads: &'a Gradients,
+    path: Vec<String>,
+    zero: Vec<String>,
+    count: usize,
+}
+
+impl ModuleVisitor for GradCheck<'_> {
+    fn enter_module(&mut self, name: &str, _: &str) {
+        self.path.push(name.into());
+    }
+    fn exit_module(&mut self, _: &str, _: &str) {
+        self.path.pop();
+    }
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.count += 1;
+        let norm = param.val().grad(self.grads).map(|g| g.abs().sum().into_scalar::<f32>());
+        if !matches!(norm, Some(v) if v > 0.0) {
+            self.zero.push(self.path.join("."));
+        }
+    }
+}
+
+#[test]
+fn actor_loss_reaches_every_actor_parameter_through_the_channel() {
+    let cfg = small_cfg();
+    let dev = cpu_device().autodiff();
+    let actor = ActorNet::new(&cfg, &dev);
+    let critic = Critic::new(&cfg, &dev);
+    let mut r = rng(23);
+    let n = 12;
+    let o = tensor2(&rand_vec(&mut r, n * cfg.obs_dim), n, cfg.obs_dim, &dev);
+    let groups = [
+        Group::from_members(vec![0, 1, 2]),
+        Group::from_members(vec![3, 2, 4, 5]),
+        Group::from_members(vec![6, 7]),
+    ];
+    let plan = CommPlan::groups(&groups, n);
+    let loss = critic.q(o.clone(), actor.act(o, &plan)).mean().neg();
+    let grads = loss.backward();
+    let mut check = GradCheck { grads: &grads, path: vec![], zero: vec![], count: 0 };
+    actor.visit(&mut check);
+    assert!(check.count >= 9);
+    assert!(check.zero.is_empty(), "no gradient for {:?}", check.zero);
+}
+
+#[test]
+fn valid_copy_computes_the_same_actions() {
+    let cfg = small_cfg();
+    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let plain = actor.valid();
+    let mut r = rng(24);
+    let obs = rand_vec(&mut r, N * cfg.obs_dim);
+    let plan = CommPlan::groups(&[Group::from_members(vec![0, 2, 1])], N);
+    let a = to_vec(actor.act(tensor2(&obs, N, cfg.obs_dim, &cpu_device().autodiff()), &plan));
+    let b = to_vec(plain.act(tensor2(&obs, N, cfg.obs_dim, &cpu_device()), &plan));
+    assert_eq!(a, b);
+}
