@@ -1,1 +1,33 @@
-//! placeholder
+//! atoc's wire protocol: the messages actors and the learner exchange, their MessagePack codec
+//! and validation, their Zenoh key expressions, and helpers to open sessions and to publish,
+//! subscribe and query. Knows nothing of the model or the world. `docs/protocol.md` specifies the
+//! bytes for implementations in other languages.
+
+mod array;
+mod codec;
+mod error;
+mod experience;
+pub mod keys;
+pub mod limits;
+mod session;
+mod status;
+mod transport;
+mod validate;
+mod weights;
+
+pub use array::{F32Array, f32_le};
+pub use codec::{Message, decode, decode_from, encode, encode_checked};
+pub use error::ProtoError;
+pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
+pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
+pub use session::{Mode, SessionOptions, open_session};
+pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
+pub use transport::{
+    LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store, put_message,
+    put_message_to, reliable_publisher, serve_latest, status_publisher, store_latest, wait_for_subscribers,
+};
+pub use validate::{validate_label, validate_name};
+pub use weights::{NamedTensor, Weights};
+
+/// The Zenoh crate this protocol is built on, so callers use the same version.
+pub use zenoh;

@@ -1,0 +1,160 @@
+//! Opening Zenoh sessions: peer with explicit endpoints by default, client to a router, or any
+//! Zenoh json5 config file with our options applied on top.
+
+use std::path::PathBuf;
+
+use crate::error::ProtoError;
+
+/// Zenoh session role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Mode {
+    /// Talks directly to the peers it connects to or that connect to it (one machine, no router).
+    #[default]
+    Peer,
+    /// Talks only through the router(s) in `connect`.
+    Client,
+    /// Routes for clients and peers (`atoc router`).
+    Router,
+}
+
+impl Mode {
+    fn as_str(self) -> &'static str {
+        match self {
+            Mode::Peer => "peer",
+            Mode::Client => "client",
+            Mode::Router => "router",
+        }
+    }
+}
+
+impl std::str::FromStr for Mode {
+    type Err = ProtoError;
+
+    fn from_str(s: &str) -> Result<Self, ProtoError> {
+        match s {
+            "peer" => Ok(Mode::Peer),
+            "client" => Ok(Mode::Client),
+            "router" => Ok(Mode::Router),
+            other => Err(ProtoError::Config {
+                setting: "mode".into(),
+                detail: format!("{other:?} is not one of peer, client, router"),
+            }),
+        }
+    }
+}
+
+/// How to open a session. Applied on top of `config_file` (or Zenoh's defaults): `mode` and
+/// `multicast_scouting` always, `listen`/`connect` when non-empty, credentials when set.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct SessionOptions {
+    pub mode: Mode,
+    /// Zenoh endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Zenoh endpoints to connect to (peers or routers).
+    pub connect: Vec<String>,
+    /// A Zenoh json5 config (TLS, ACL, ...); the other options override what it sets.
+    pub config_file: Option<PathBuf>,
+    /// Off by default: sessions find each other only through explicit endpoints, so two runs on
+    /// one LAN never mix.
+    pub multicast_scouting: bool,
+    /// User/password authentication (`auth_usrpwd`); both or neither.
+    pub user: Option<String>,
+    pub password: Option<String>,
+}
+
+impl SessionOptions {
+    /// Peer that listens on `endpoint` (the learner on one machine).
+    pub fn peer_listen(endpoint: impl Into<String>) -> Self {
+        SessionOptions {
+            listen: vec![endpoint.into()],
+            ..Self::default()
+        }
+    }
+
+    /// Peer that connects to `endpoint` (an actor on one machine).
+    pub fn peer_connect(endpoint: impl Into<String>) -> Self {
+        SessionOptions {
+            connect: vec![endpoint.into()],
+            ..Self::default()
+        }
+    }
+
+    /// Client of the router at `endpoint` (many machines).
+    pub fn client(endpoint: impl Into<String>) -> Self {
+        SessionOptions {
+            mode: Mode::Client,
+            connect: vec![endpoint.into()],
+            ..Self::default()
+        }
+    }
+
+    /// The Zenoh configuration these options describe.
+    pub fn to_config(&self) -> Result<zenoh::Config, ProtoError> {
+        let mut config = match &self.config_file {
+            Some(path) => zenoh::Config::from_file(path).map_err(|e| ProtoError::Config {
+                setting: format!("file {}", path.display()),
+                detail: e.to_string(),
+            })?,
+            None => zenoh::Config::default(),
+        };
+        insert(&mut config, "mode", &json_str(self.mode.as_str()))?;
+        let scouting = if self.multicast_scouting { "true" } else { "false" };
+        insert(&mut config, "scouting/multicast/enabled", scouting)?;
+        if !self.listen.is_empty() {
+            insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
+        }
+        match (&self.user, &self.password) {
+            (Some(user), Some(password)) => {
+                insert(&mut config, "transport/auth/usrpwd/user", &json_str(user))?;
+                insert(&mut config, "transport/auth/usrpwd/password", &json_str(password))?;
+            }
+            (None, None) => {}
+            _ => {
+                return Err(ProtoError::Config {
+                    setting: "user/password".into(),
+                    detail: "give both a user and a password, or neither".into(),
+                });
+            }
+        }
+        Ok(config)
+    }
+}
+
+/// Opens a session as `opts` say.
+pub async fn open_session(opts: &SessionOptions) -> Result<zenoh::Session, ProtoError> {
+    let config = opts.to_config()?;
+    zenoh::open(config)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("open ({:?} mode, listen {:?}, connect {:?})", opts.mode, opts.listen, opts.connect), e))
+}
+
+fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), ProtoError> {
+    config.insert_json5(key, value).map_err(|e| ProtoError::Config {
+        setting: key.into(),
+        detail: format!("{value}: {e}"),
+    })
+}
+
+/// A JSON string literal (escapes quotes and backslashes, so endpoints and passwords survive).
+fn json_str(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+fn json_list(items: &[String]) -> String {
+    let quoted: Vec<String> = items.iter().map(|s| json_str(s)).collect();
+    format!("[{}]", quoted.join(","))
+}

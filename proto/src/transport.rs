@@ -1,0 +1,325 @@
+//! Publishing, subscribing and querying messages over a Zenoh session.
+//!
+//! Experience and weights are never dropped on purpose: publishers use
+//! `CongestionControl::Block` (a full transmit queue makes `put` wait), and a [`MessageQueue`]
+//! whose buffer is full makes the Zenoh receive callback wait, which stops reading the link,
+//! which fills the sender's queue, which blocks the sender. Back-pressure thus runs end to end
+//! instead of anything being discarded. Status messages are droppable and use
+//! `CongestionControl::Drop` so they never stall a rollout.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+use zenoh::key_expr::KeyExpr;
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::qos::CongestionControl;
+use zenoh::query::Queryable;
+use zenoh::sample::{Sample, SampleKind};
+use zenoh::Session;
+
+use crate::codec::{Message, decode_from, encode_checked};
+use crate::error::ProtoError;
+use crate::keys;
+
+/// The latest encoded message a queryable answers with (`None`: nothing to serve yet).
+pub type LatestBytes = Arc<Mutex<Option<Vec<u8>>>>;
+
+/// A publisher for experience, ΔQ and weights: reliable, `CongestionControl::Block`.
+pub async fn reliable_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, ProtoError> {
+    declare_publisher(session, key, CongestionControl::Block).await
+}
+
+/// A publisher for status reports: `CongestionControl::Drop`, never stalls the caller.
+pub async fn status_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, ProtoError> {
+    declare_publisher(session, key, CongestionControl::Drop).await
+}
+
+async fn declare_publisher(
+    session: &Session,
+    key: &str,
+    congestion: CongestionControl,
+) -> Result<Publisher<'static>, ProtoError> {
+    let key = parse_key(key)?;
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(congestion)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("declare publisher on {key}"), e))
+}
+
+/// Validates, encodes and puts `m`; returns the payload size in bytes.
+pub async fn put_message<M: Message>(publisher: &Publisher<'_>, m: &M) -> Result<usize, ProtoError> {
+    let bytes = encode_checked(m)?;
+    let len = bytes.len();
+    publisher
+        .put(bytes)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e))?;
+    Ok(len)
+}
+
+/// Like [`put_message`] without a declared publisher (blocking congestion control).
+pub async fn put_message_to<M: Message>(session: &Session, key: &str, m: &M) -> Result<usize, ProtoError> {
+    let bytes = encode_checked(m)?;
+    let len = bytes.len();
+    session
+        .put(parse_key(key)?, bytes)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("put {} on {key}", M::NAME), e))?;
+    Ok(len)
+}
+
+/// Encodes `m` once, makes it what [`serve_latest`] answers, and puts it. The learner's weights path.
+pub async fn put_and_store<M: Message>(
+    publisher: &Publisher<'_>,
+    latest: &LatestBytes,
+    m: &M,
+) -> Result<usize, ProtoError> {
+    let bytes = encode_checked(m)?;
+    let len = bytes.len();
+    *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes.clone());
+    publisher
+        .put(bytes)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e))?;
+    Ok(len)
+}
+
+/// Validates and encodes `m` into `latest` without publishing (e.g. the learner status).
+pub fn store_latest<M: Message>(latest: &LatestBytes, m: &M) -> Result<usize, ProtoError> {
+    let bytes = encode_checked(m)?;
+    let len = bytes.len();
+    *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes);
+    Ok(len)
+}
+
+/// Waits until at least one subscriber matches `publisher`. Zenoh routes a put only to
+/// subscribers it already knows of, so a put made before the learner's subscription has
+/// propagated goes nowhere; actors call this before their first batch.
+pub async fn wait_for_subscribers(publisher: &Publisher<'_>, timeout: Duration) -> Result<(), ProtoError> {
+    let start = Instant::now();
+    loop {
+        let status = publisher
+            .matching_status()
+            .await
+            .map_err(|e| ProtoError::zenoh(format!("matching status of {}", publisher.key_expr()), e))?;
+        if status.matching() {
+            return Ok(());
+        }
+        if start.elapsed() >= timeout {
+            return Err(ProtoError::Timeout {
+                operation: format!("waiting for a subscriber on {}", publisher.key_expr()),
+                millis: timeout.as_millis() as u64,
+            });
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+}
+
+/// A decoded, validated message and the key it arrived on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Received<M> {
+    pub key: String,
+    pub msg: M,
+}
+
+#[derive(Default)]
+struct QueueStats {
+    accepted: AtomicU64,
+    rejected: Mutex<BTreeMap<String, u64>>,
+}
+
+impl QueueStats {
+    fn reject(&self, key: &str, err: &ProtoError) {
+        let mut rejected = self.rejected.lock().unwrap_or_else(PoisonError::into_inner);
+        let count = rejected.entry(err.reason().to_owned()).or_insert(0);
+        *count += 1;
+        // 1st, 2nd, 4th, 8th... of each reason: a flood of garbage cannot flood the log.
+        if count.is_power_of_two() {
+            tracing::warn!(key, reason = err.reason(), count = *count, "rejected message: {err}");
+        }
+    }
+}
+
+/// A subscription that decodes and validates in Zenoh's receive callback and hands messages over
+/// through a bounded queue. When the queue is full the callback blocks (see the module docs);
+/// what fails to decode is dropped, counted by [`ProtoError::reason`] and logged.
+pub struct MessageQueue<M> {
+    // Declared before the subscriber so it drops first: dropping the receiver wakes a callback
+    // blocked on a full queue before the subscriber is undeclared.
+    rx: flume::Receiver<Received<M>>,
+    stats: Arc<QueueStats>,
+    capacity: usize,
+    _subscriber: Subscriber<()>,
+}
+
+impl<M: Message + Send + 'static> MessageQueue<M> {
+    /// Subscribes to `key_expr` (wildcards allowed) with a queue of `capacity` messages (≥ 1).
+    pub async fn subscribe(session: &Session, key_expr: &str, capacity: usize) -> Result<Self, ProtoError> {
+        if capacity == 0 {
+            return Err(ProtoError::Invalid {
+                field: "capacity".into(),
+                detail: "a message queue needs room for at least 1 message".into(),
+            });
+        }
+        let (tx, rx) = flume::bounded(capacity);
+        let stats = Arc::new(QueueStats::default());
+        let cb_stats = stats.clone();
+        let subscriber = session
+            .declare_subscriber(parse_key(key_expr)?)
+            .callback(move |sample: Sample| deliver(&tx, &cb_stats, sample))
+            .await
+            .map_err(|e| ProtoError::zenoh(format!("declare subscriber on {key_expr}"), e))?;
+        Ok(MessageQueue {
+            rx,
+            stats,
+            capacity,
+            _subscriber: subscriber,
+        })
+    }
+}
+
+fn deliver<M: Message>(tx: &flume::Sender<Received<M>>, stats: &QueueStats, sample: Sample) {
+    let key = sample.key_expr().as_str().to_owned();
+    if sample.kind() == SampleKind::Delete {
+        stats.reject(&key, &ProtoError::Invalid { field: "sample".into(), detail: "delete, not a put".into() });
+        return;
+    }
+    match decode_from::<M>(&key, &sample.payload().to_bytes()) {
+        Ok(msg) => {
+            stats.accepted.fetch_add(1, Ordering::Relaxed);
+            // Blocks while the queue is full; errors only when the queue was dropped.
+            let _ = tx.send(Received { key, msg });
+        }
+        Err(err) => stats.reject(&key, &err),
+    }
+}
+
+impl<M> MessageQueue<M> {
+    /// The next message if one is waiting.
+    pub fn try_recv(&self) -> Option<Received<M>> {
+        self.rx.try_recv().ok()
+    }
+
+    /// Waits for the next message; `None` once the subscription has ended (session closed).
+    pub async fn recv(&self) -> Option<Received<M>> {
+        self.rx.recv_async().await.ok()
+    }
+
+    /// Up to `max` waiting messages, without waiting.
+    pub fn drain(&self, max: usize) -> Vec<Received<M>> {
+        self.rx.try_iter().take(max).collect()
+    }
+
+    /// Messages waiting in the queue.
+    pub fn len(&self) -> usize {
+        self.rx.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rx.is_empty()
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Messages that decoded and validated (including those still queued).
+    pub fn accepted(&self) -> u64 {
+        self.stats.accepted.load(Ordering::Relaxed)
+    }
+
+    /// Messages refused so far, by [`ProtoError::reason`].
+    pub fn rejected(&self) -> BTreeMap<String, u64> {
+        self.stats.rejected.lock().unwrap_or_else(PoisonError::into_inner).clone()
+    }
+}
+
+/// Asks the queryable(s) on `key` for their latest message. `Ok(None)`: nobody answered within
+/// `timeout` (or none has anything yet). With several answers the first valid one wins; if all
+/// answers were invalid, the last error is returned.
+pub async fn fetch_latest<M: Message>(session: &Session, key: &str, timeout: Duration) -> Result<Option<M>, ProtoError> {
+    let replies = session
+        .get(parse_key(key)?)
+        .timeout(timeout)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("get {key}"), e))?;
+    let mut last_err = None;
+    while let Ok(reply) = replies.recv_async().await {
+        match reply.result() {
+            Ok(sample) => match decode_from::<M>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                Ok(m) => return Ok(Some(m)),
+                Err(e) => last_err = Some(e),
+            },
+            Err(e) => {
+                let detail = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
+                last_err = Some(ProtoError::Zenoh { operation: format!("get {key}"), detail });
+            }
+        }
+    }
+    last_err.map_or(Ok(None), Err)
+}
+
+/// Declares a queryable on `key` that answers every query with the bytes in `latest` (no answer
+/// while it is `None`). Keep the returned value alive for as long as it should answer.
+pub async fn serve_latest(session: &Session, key: &str, latest: LatestBytes) -> Result<Queryable<()>, ProtoError> {
+    let reply_key = parse_key(key)?;
+    let cb_key = reply_key.clone();
+    session
+        .declare_queryable(reply_key)
+        .callback(move |query| {
+            let bytes = latest.lock().unwrap_or_else(PoisonError::into_inner).clone();
+            if let Some(bytes) = bytes
+                && let Err(e) = query.reply(cb_key.clone(), bytes).wait()
+            {
+                tracing::warn!(key = %cb_key, "reply to query failed: {e}");
+            }
+        })
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("declare queryable on {key}"), e))
+}
+
+/// Declares the actor's liveliness token `atoc/<run>/alive/<actor>`; it vanishes when dropped or
+/// when the process dies.
+pub async fn declare_alive(session: &Session, run: &str, actor: &str) -> Result<LivelinessToken, ProtoError> {
+    let key = keys::checked(&[("run", run), ("actor", actor)], || keys::alive(run, actor))?;
+    session
+        .liveliness()
+        .declare_token(parse_key(&key)?)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("declare liveliness token {key}"), e))
+}
+
+/// The actors of `run` whose liveliness tokens are visible now, sorted.
+pub async fn alive_actors(session: &Session, run: &str, timeout: Duration) -> Result<Vec<String>, ProtoError> {
+    let key = keys::alive_all(run);
+    let replies = session
+        .liveliness()
+        .get(parse_key(&key)?)
+        .timeout(timeout)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("liveliness get {key}"), e))?;
+    let mut actors = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result()
+            && let Some(actor) = sample.key_expr().as_str().rsplit('/').next()
+        {
+            actors.push(actor.to_owned());
+        }
+    }
+    actors.sort();
+    actors.dedup();
+    Ok(actors)
+}
+
+fn parse_key(key: &str) -> Result<KeyExpr<'static>, ProtoError> {
+    KeyExpr::new(key.to_owned()).map_err(|e| ProtoError::Key {
+        key: key.to_owned(),
+        detail: e.to_string(),
+    })
+}
