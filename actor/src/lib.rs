@@ -1,0 +1,15 @@
+//! Rollout actors: vectorised particle worlds driven by the team policies (thoughts, attention,
+//! groups, channel, OU noise), publishing experience and ΔQ over Zenoh and following the
+//! learner's weights. Also the deterministic test games behind `atoc eval`.
+
+pub mod eval;
+pub mod noise;
+pub mod rollout;
+pub mod service;
+pub mod settings;
+
+pub use rollout::{Mode, Rollout, TeamPolicy};
+pub use service::{ActorConfig, ActorSummary, run};
+pub use settings::ActorSettings;
+/// The world crate, so the CLI can build scenarios without depending on it directly.
+pub use atoc_world as world;

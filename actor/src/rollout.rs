@@ -1,0 +1,302 @@
+//! One actor's rollout: E envs stepped together; per team one batched forward for all envs
+//! (thoughts → every `T` steps attention and groups → channel → actions), OU exploration noise,
+//! ΔQ of every group each step (the paper's Algorithm 1), and the finished `(O, A, R, O', C)`
+//! steps ready to publish.
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use atoc_model::{CommPlan, Group, Method, ModelConfig, TeamNets, form_groups, tensor2, to_vec};
+use atoc_world::{EpisodeSummary, ScenarioConfig, VecWorld};
+
+use crate::noise::OuNoise;
+use crate::settings::ActorSettings;
+
+/// A team's networks as the actor runs them, and the learner version they came from
+/// (0: the actor's own seeded initial networks).
+pub struct TeamPolicy {
+    pub nets: TeamNets,
+    pub cfg: ModelConfig,
+    pub version: u64,
+}
+
+/// One env's joint step of one team, ready to become a `proto::Step`.
+#[derive(Debug, Clone)]
+pub struct TeamEnvStep {
+    pub team: usize,
+    pub env: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub next_obs: Vec<f32>,
+    pub terminal: bool,
+    pub truncated: bool,
+    pub groups: Vec<Group>,
+}
+
+/// An episode that ended in one env: the world's summary and, per team, the communication rate
+/// (share of agent-steps spent in a group) and the initiators' `(h_i, ΔQ_i)` samples.
+#[derive(Debug, Clone)]
+pub struct FinishedEpisode {
+    pub env: usize,
+    pub summary: EpisodeSummary,
+    pub comm_rate: Vec<f64>,
+    pub delta_q: Vec<DeltaQSamples>,
+}
+
+/// `(h_i, ΔQ_i)` pairs, thoughts row-major `[len, thought_dim]`.
+#[derive(Debug, Clone, Default)]
+pub struct DeltaQSamples {
+    pub thoughts: Vec<f32>,
+    pub delta_q: Vec<f32>,
+}
+
+#[derive(Debug, Default)]
+pub struct RolloutOutput {
+    pub steps: Vec<TeamEnvStep>,
+    pub finished: Vec<FinishedEpisode>,
+}
+
+/// How the rollout acts: training (noise, sampled initiators, ΔQ) or evaluation (deterministic).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mode {
+    Train,
+    Eval,
+}
+
+pub struct Rollout {
+    pub world: VecWorld,
+    pub policies: Vec<TeamPolicy>,
+    method: Method,
+    /// `false` runs ATOC without communication (`h̃ = h`), the paper's ablation.
+    comm: bool,
+    settings: ActorSettings,
+    dev: Device,
+    noise: Vec<OuNoise>,
+    /// Groups in force, `[team][env]`, refreshed every `T` steps.
+    groups: Vec<Vec<Vec<Group>>>,
+    /// Step index inside the current episode, per env.
+    t: Vec<usize>,
+    comm_agent_steps: Vec<Vec<u64>>,
+    dq: Vec<Vec<DeltaQSamples>>,
+    rng: StdRng,
+}
+
+impl Rollout {
+    pub fn new(
+        scenario: &ScenarioConfig,
+        policies: Vec<TeamPolicy>,
+        method: Method,
+        comm: bool,
+        settings: ActorSettings,
+        seed: u64,
+        dev: Device,
+    ) -> anyhow::Result<Self> {
+        let world = VecWorld::new(scenario, settings.envs, seed)?;
+        let teams = world.teams().to_vec();
+        anyhow::ensure!(
+            teams.len() == policies.len(),
+            "scenario {} has {} teams, got {} policies",
+            scenario.name(),
+            teams.len(),
+            policies.len()
+        );
+        for (t, p) in teams.iter().zip(&policies) {
+            anyhow::ensure!(
+                t.obs_dim == p.cfg.obs_dim && t.act_dim == p.cfg.act_dim,
+                "team {}: world gives obs {} act {}, networks expect obs {} act {}",
+                t.name,
+                t.obs_dim,
+                t.act_dim,
+                p.cfg.obs_dim,
+                p.cfg.act_dim
+            );
+        }
+        let e = world.n_envs();
+        Ok(Self {
+            noise: teams.iter().map(|t| OuNoise::new(e * t.n_agents * t.act_dim, settings.ou_theta, settings.ou_sigma)).collect(),
+            groups: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
+            comm_agent_steps: teams.iter().map(|_| vec![0; e]).collect(),
+            dq: teams.iter().map(|_| vec![DeltaQSamples::default(); e]).collect(),
+            t: vec![0; e],
+            rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
+            world,
+            policies,
+            method,
+            comm,
+            settings,
+            dev,
+        })
+    }
+
+    pub fn n_envs(&self) -> usize {
+        self.world.n_envs()
+    }
+
+    /// Steps every env once.
+    pub fn step(&mut self, mode: Mode) -> anyhow::Result<RolloutOutput> {
+        let n_teams = self.policies.len();
+        let mut obs_before = Vec::with_capacity(n_teams);
+        let mut taken = Vec::with_capacity(n_teams);
+        for team in 0..n_teams {
+            let obs = self.stacked_obs(team);
+            taken.push(self.act_team(team, &obs, mode));
+            obs_before.push(obs);
+        }
+        let out = self.world.step(&taken)?;
+        Ok(self.collect(out, obs_before, taken))
+    }
+
+    fn stacked_obs(&self, team: usize) -> Vec<f32> {
+        let mut v = Vec::new();
+        for e in 0..self.n_envs() {
+            v.extend_from_slice(self.world.obs(e, team));
+        }
+        v
+    }
+
+    /// The actions taken by `team` in every env (with noise when training), clipped to [-1, 1].
+    fn act_team(&mut self, team: usize, obs: &[f32], mode: Mode) -> Vec<f32> {
+        let spec = self.world.teams()[team].clone();
+        let (n, e) = (spec.n_agents, self.n_envs());
+        let rows = n * e;
+        let obs_t = tensor2(obs, rows, spec.obs_dim, &self.dev);
+        let h = self.policies[team].nets.actor.thoughts(obs_t.clone());
+        let plan = self.plan(team, &h, n, mode);
+        let actor = &self.policies[team].nets.actor;
+        let h_tilde = actor.integrate(h.clone(), &plan);
+        let a = actor.policy(h.clone(), h_tilde.clone());
+        let mut taken = to_vec(a);
+        if mode == Mode::Train && matches!(plan, CommPlan::Groups(_)) {
+            self.record_delta_q(team, n, &obs_t, &h, &h_tilde);
+        }
+        if mode == Mode::Train {
+            self.noise[team].perturb(&mut taken, &mut self.rng);
+        }
+        taken.iter_mut().for_each(|x| *x = x.clamp(-1.0, 1.0));
+        taken
+    }
+
+    /// The communication structure for this step; re-forms ATOC groups in envs at a `T` boundary.
+    fn plan(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) -> CommPlan {
+        let e = self.n_envs();
+        let segments = || (0..e).map(|i| i * n..(i + 1) * n).collect::<Vec<_>>();
+        match (self.method, self.comm) {
+            (Method::Ddpg, _) | (_, false) => CommPlan::none(),
+            (Method::CommNet, _) => CommPlan::commnet(segments()),
+            (Method::BiCNet, _) => CommPlan::bicnet(segments(), e * n),
+            (Method::Atoc, true) => {
+                if (0..e).any(|env| self.t[env] % self.settings.comm_period == 0) {
+                    self.regroup(team, h, n, mode);
+                }
+                let global: Vec<Group> = (0..e)
+                    .flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n)))
+                    .collect();
+                CommPlan::groups(&global, e * n)
+            }
+        }
+    }
+
+    fn regroup(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) {
+        let probs = to_vec(self.policies[team].nets.attention.probs(h.clone()));
+        for env in 0..self.n_envs() {
+            if self.t[env] % self.settings.comm_period != 0 {
+                continue;
+            }
+            let p = &probs[env * n..(env + 1) * n];
+            let initiators: Vec<bool> = if mode == Mode::Train && self.settings.sample_initiators {
+                p.iter().map(|&pi| self.rng.random::<f32>() < pi).collect()
+            } else {
+                p.iter().map(|&pi| pi >= self.settings.threshold).collect()
+            };
+            let fields: Vec<Vec<(usize, f32)>> = self
+                .world
+                .fields(env, team)
+                .into_iter()
+                .map(|f| f.into_iter().map(|nb| (nb.index, nb.dist)).collect())
+                .collect();
+            self.groups[team][env] = form_groups(p, &initiators, &fields, self.settings.max_collaborators);
+        }
+    }
+
+    /// ΔQ of every group in force (noise-free, member rows only), stored with the initiator's thought.
+    fn record_delta_q(&mut self, team: usize, n: usize, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>) {
+        let mut rows: Vec<usize> = Vec::new();
+        let mut spans = Vec::new(); // (env, group index, start in rows)
+        for (env, gs) in self.groups[team].iter().enumerate() {
+            for (gi, g) in gs.iter().enumerate() {
+                spans.push((env, gi, rows.len()));
+                rows.extend(g.members.iter().map(|&m| env * n + m));
+            }
+        }
+        if rows.is_empty() {
+            return;
+        }
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(rows.iter().map(|&r| r as i64).collect::<Vec<_>>(), [rows.len()]), &self.dev);
+        let nets = &self.policies[team].nets;
+        let (o, hm, htm) = (obs.clone().select(0, idx.clone()), h.clone().select(0, idx.clone()), h_tilde.clone().select(0, idx));
+        let q_comm = nets.critic.q(o.clone(), nets.actor.policy(hm.clone(), htm));
+        let q_alone = nets.critic.q(o, nets.actor.policy(hm.clone(), hm));
+        let diff = to_vec(q_comm - q_alone);
+        let h_rows = to_vec(h.clone());
+        let d = self.policies[team].cfg.thought_dim;
+        for (env, gi, start) in spans {
+            let g = &self.groups[team][env][gi];
+            let dq = diff[start..start + g.members.len()].iter().sum::<f32>() / g.members.len() as f32;
+            let row = env * n + g.initiator;
+            let acc = &mut self.dq[team][env];
+            acc.thoughts.extend_from_slice(&h_rows[row * d..(row + 1) * d]);
+            acc.delta_q.push(dq);
+        }
+    }
+
+    fn collect(&mut self, out: atoc_world::VecStep, obs_before: Vec<Vec<f32>>, taken: Vec<Vec<f32>>) -> RolloutOutput {
+        let mut res = RolloutOutput::default();
+        let teams = self.world.teams().to_vec();
+        for (env, es) in out.envs.into_iter().enumerate() {
+            for (team, spec) in teams.iter().enumerate() {
+                let (n, od, ad) = (spec.n_agents, spec.obs_dim, spec.act_dim);
+                let groups = self.groups[team][env].clone();
+                self.comm_agent_steps[team][env] += atoc_model::communicating(&groups, n).iter().filter(|&&c| c).count() as u64;
+                res.steps.push(TeamEnvStep {
+                    team,
+                    env,
+                    obs: obs_before[team][env * n * od..(env + 1) * n * od].to_vec(),
+                    actions: taken[team][env * n * ad..(env + 1) * n * ad].to_vec(),
+                    rewards: es.rewards[team].clone(),
+                    next_obs: es.next_obs[team].clone(),
+                    terminal: es.terminal,
+                    truncated: es.truncated,
+                    groups,
+                });
+            }
+            match es.finished {
+                Some(summary) => res.finished.push(self.finish_env(env, summary)),
+                None => self.t[env] += 1,
+            }
+        }
+        res
+    }
+
+    fn finish_env(&mut self, env: usize, summary: EpisodeSummary) -> FinishedEpisode {
+        let teams = self.world.teams().to_vec();
+        let steps = (self.t[env] + 1) as f64;
+        let mut comm_rate = Vec::new();
+        let mut delta_q = Vec::new();
+        for (team, spec) in teams.iter().enumerate() {
+            comm_rate.push(self.comm_agent_steps[team][env] as f64 / (steps * spec.n_agents as f64));
+            self.comm_agent_steps[team][env] = 0;
+            delta_q.push(std::mem::take(&mut self.dq[team][env]));
+            self.groups[team][env].clear();
+            let per_env = spec.n_agents * spec.act_dim;
+            self.noise[team].reset(env * per_env..(env + 1) * per_env);
+        }
+        self.t[env] = 0;
+        FinishedEpisode { env, summary, comm_rate, delta_q }
+    }
+}
+
+fn offset(g: &Group, by: usize) -> Group {
+    Group { initiator: g.initiator + by, members: g.members.iter().map(|m| m + by).collect() }
+}

@@ -1,0 +1,109 @@
+//! The rollout on a small navigation world with small networks.
+
+use atoc_actor::eval::{play, play_random, summarise};
+use atoc_actor::{ActorSettings, Mode, Rollout, TeamPolicy};
+use atoc_model::{Method, ModelConfig, TeamNets};
+use atoc_world::ScenarioConfig;
+
+fn scenario() -> ScenarioConfig {
+    let mut s = ScenarioConfig::navigation(8, 8);
+    if let ScenarioConfig::Navigation(c) = &mut s {
+        c.episode_len = 12;
+    }
+    s
+}
+
+fn policy(obs_dim: usize, seed: u64) -> TeamPolicy {
+    let cfg = ModelConfig {
+        thought_dim: 8,
+        encoder_hidden: 16,
+        policy_hidden: [16, 8],
+        critic_hidden: [16, 8],
+        attention_hidden: 4,
+        lstm_hidden: 4,
+        ..ModelConfig::new(obs_dim, 2)
+    };
+    let dev = atoc_model::cpu_device();
+    dev.seed(seed);
+    TeamPolicy { nets: TeamNets::new(&cfg, &dev), cfg, version: 0 }
+}
+
+fn settings() -> ActorSettings {
+    // Everyone initiates: p >= 0 always holds, so groups are certain to form.
+    ActorSettings { envs: 3, comm_period: 4, threshold: 0.0, sample_initiators: false, ..ActorSettings::default() }
+}
+
+fn rollout(method: Method) -> Rollout {
+    let s = scenario();
+    let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
+    Rollout::new(&s, vec![policy(obs_dim, 4)], method, true, settings(), 9, atoc_model::cpu_device()).unwrap()
+}
+
+#[test]
+fn steps_carry_whole_transitions_and_groups_hold_for_t_steps() {
+    let mut r = rollout(Method::Atoc);
+    let obs0: Vec<f32> = r.world.obs(1, 0).to_vec();
+    let mut per_step_groups = Vec::new();
+    let mut finished = Vec::new();
+    for t in 0..12 {
+        let out = r.step(Mode::Train).unwrap();
+        assert_eq!(out.steps.len(), 3, "one joint step per env");
+        let s = &out.steps[1];
+        assert_eq!((s.obs.len() % 8, s.actions.len(), s.rewards.len(), s.next_obs.len()), (0, 16, 8, s.obs.len()));
+        if t == 0 {
+            assert_eq!(s.obs, obs0, "the step's O is the observation the policy saw");
+        }
+        assert!(s.actions.iter().all(|a| (-1.0..=1.0).contains(a)));
+        assert!(!s.groups.is_empty(), "with threshold 0 every agent initiates");
+        per_step_groups.push(s.groups.clone());
+        assert_eq!(s.truncated, t == 11);
+        finished.extend(out.finished);
+    }
+    for t in 0..12 {
+        if t % 4 != 0 {
+            assert_eq!(per_step_groups[t], per_step_groups[t - 1], "groups are fixed between T boundaries (step {t})");
+        }
+    }
+    assert_eq!(finished.len(), 3);
+    for f in &finished {
+        let dq = &f.delta_q[0];
+        assert!(!dq.delta_q.is_empty(), "ΔQ recorded for the episode's initiators");
+        assert_eq!(dq.thoughts.len(), dq.delta_q.len() * 8);
+        assert!(dq.delta_q.iter().all(|x| x.is_finite()));
+        assert!(f.comm_rate[0] > 0.0 && f.comm_rate[0] <= 1.0);
+        assert!(f.summary.metrics.iter().any(|(k, _)| k == "occupied_pct"));
+    }
+}
+
+#[test]
+fn baselines_never_form_groups_nor_record_delta_q() {
+    for method in [Method::Ddpg, Method::CommNet, Method::BiCNet] {
+        let mut r = rollout(method);
+        for _ in 0..12 {
+            let out = r.step(Mode::Train).unwrap();
+            assert!(out.steps.iter().all(|s| s.groups.is_empty()), "{method}");
+            for f in out.finished {
+                assert!(f.delta_q[0].delta_q.is_empty(), "{method}");
+            }
+        }
+    }
+}
+
+#[test]
+fn test_games_are_deterministic_and_comm_off_changes_the_policy() {
+    let s = scenario();
+    let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
+    let run = |comm: bool| {
+        let eps = play(&s, vec![policy(obs_dim, 4)], Method::Atoc, comm, settings(), 5, 77, atoc_model::cpu_device()).unwrap();
+        assert_eq!(eps.len(), 5);
+        summarise(&eps)
+    };
+    let a = run(true);
+    assert_eq!(a, run(true), "same checkpoint and seed, same games");
+    let off = run(false);
+    assert_eq!(off["comm_rate"].mean, 0.0);
+    assert!(a["comm_rate"].mean > 0.0);
+    assert_ne!(a["mean_reward"], off["mean_reward"], "communication changes the actions");
+    let rnd = summarise(&play_random(&s, 5, 77).unwrap());
+    assert!(rnd.contains_key("collisions") && rnd["return"].mean.is_finite());
+}

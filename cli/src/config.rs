@@ -1,0 +1,293 @@
+//! The run configuration: one TOML file can hold everything; command-line flags override it;
+//! presets give the paper's settings per scenario and a small one that learns in minutes.
+//! Everything is validated before any process starts.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+use atoc_actor::ActorSettings;
+use atoc_actor::world::{ScenarioConfig, VecWorld};
+use atoc_learner::{LearnerSettings, TeamSpec};
+use atoc_model::{Method, ModelConfig};
+
+/// Network sizes shared by every team (the scenario fixes observation and action sizes).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct NetSizes {
+    pub thought_dim: usize,
+    pub encoder_hidden: usize,
+    pub policy_hidden: [usize; 2],
+    pub critic_hidden: [usize; 2],
+    pub attention_hidden: usize,
+    pub lstm_hidden: usize,
+}
+
+impl Default for NetSizes {
+    fn default() -> Self {
+        let m = ModelConfig::new(1, 1);
+        Self {
+            thought_dim: m.thought_dim,
+            encoder_hidden: m.encoder_hidden,
+            policy_hidden: m.policy_hidden,
+            critic_hidden: m.critic_hidden,
+            attention_hidden: m.attention_hidden,
+            lstm_hidden: m.lstm_hidden,
+        }
+    }
+}
+
+impl NetSizes {
+    pub fn model(&self, obs_dim: usize, act_dim: usize) -> ModelConfig {
+        ModelConfig {
+            obs_dim,
+            act_dim,
+            thought_dim: self.thought_dim,
+            encoder_hidden: self.encoder_hidden,
+            policy_hidden: self.policy_hidden,
+            critic_hidden: self.critic_hidden,
+            attention_hidden: self.attention_hidden,
+            lstm_hidden: self.lstm_hidden,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run name: the `<run>` segment of every Zenoh key (`[A-Za-z0-9_-]{1,64}`).
+    pub run: String,
+    /// Where metrics, checkpoints and logs go; default `runs/<run>`.
+    pub run_dir: Option<PathBuf>,
+    /// `atoc`, `ddpg`, `commnet` or `bicnet`.
+    pub method: String,
+    pub seed: u64,
+    /// Actor processes `atoc train` starts.
+    pub actors: usize,
+    pub scenario: ScenarioConfig,
+    pub net: NetSizes,
+    pub actor: ActorSettings,
+    pub learner: LearnerSettings,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            run: "atoc".into(),
+            run_dir: None,
+            method: "atoc".into(),
+            seed: 1,
+            actors: 2,
+            scenario: ScenarioConfig::default(),
+            net: NetSizes::default(),
+            actor: ActorSettings::default(),
+            learner: LearnerSettings::default(),
+        }
+    }
+}
+
+/// Names accepted by `--preset`.
+pub const PRESETS: [&str; 2] = ["paper", "small"];
+
+impl RunConfig {
+    /// `paper`: the paper's settings for `scenario` (default navigation N=50, L=50).
+    /// `small`: navigation with 10 agents and 10 landmarks and a smaller batch, which shows learning
+    /// within minutes on a laptop.
+    pub fn preset(name: &str) -> Result<Self> {
+        match name {
+            "paper" => Ok(Self::default()),
+            "small" => Ok(Self::small()),
+            other => bail!("--preset {other:?} is unknown: expected one of {}", PRESETS.join(", ")),
+        }
+    }
+
+    fn small() -> Self {
+        let mut c = Self { run: "small".into(), scenario: ScenarioConfig::navigation(10, 10), ..Self::default() };
+        c.actor.envs = 4;
+        c.learner.batch_rows = 512;
+        c.learner.warmup_episodes = 8;
+        c.learner.replay_capacity = 200_000;
+        c.learner.updates_per_step = 0.5;
+        c.learner.hyper.tau = 0.01;
+        c.learner.checkpoint_every_s = 60.0;
+        c
+    }
+
+    pub fn from_toml_file(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+        toml::from_str(&text).with_context(|| format!("config {} is invalid", path.display()))
+    }
+
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string_pretty(self)?)
+    }
+
+    pub fn method(&self) -> Result<Method> {
+        self.method.parse::<Method>().map_err(|e| anyhow::anyhow!("method: {e}"))
+    }
+
+    pub fn run_dir(&self) -> PathBuf {
+        self.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&self.run))
+    }
+
+    /// Refuses the config with the first bad field named.
+    pub fn validate(&self) -> Result<()> {
+        atoc_proto::validate_name("run", &self.run)?;
+        self.method()?;
+        if !(1..=64).contains(&self.actors) {
+            bail!("actors = {} is invalid: must be in 1..=64", self.actors);
+        }
+        self.scenario.validate()?;
+        self.actor.validate()?;
+        self.learner.validate()?;
+        for t in self.teams()? {
+            t.model.validate().with_context(|| format!("net sizes for team {}", t.name))?;
+        }
+        Ok(())
+    }
+
+    /// Team specs and network configs, as the world declares them.
+    pub fn teams(&self) -> Result<Vec<TeamSpec>> {
+        let w = VecWorld::new(&self.scenario, 1, 0)?;
+        Ok(w.teams()
+            .iter()
+            .map(|t| TeamSpec { name: t.name.clone(), n_agents: t.n_agents, model: self.net.model(t.obs_dim, t.act_dim) })
+            .collect())
+    }
+}
+
+/// Flags shared by the commands that read a run config.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ConfigArgs {
+    /// TOML run config (see `atoc train --print-config` for every field and its default).
+    #[arg(long, short = 'c')]
+    pub config: Option<PathBuf>,
+    /// Start from a preset: `paper` (the paper's settings) or `small` (navigation 10/10, learns in minutes).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Scenario with the paper's settings: navigation, pushball or predator_prey.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Number of agents (navigation: also the number of landmarks; predator_prey: predators).
+    #[arg(long)]
+    pub agents: Option<usize>,
+    /// atoc, ddpg, commnet or bicnet.
+    #[arg(long)]
+    pub method: Option<String>,
+    /// Run name (Zenoh key segment).
+    #[arg(long)]
+    pub run: Option<String>,
+    /// Run directory (default runs/<run>).
+    #[arg(long)]
+    pub run_dir: Option<PathBuf>,
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Envs stepped together by each actor.
+    #[arg(long)]
+    pub envs_per_actor: Option<usize>,
+    /// Stop after this many learner updates (0 = no limit).
+    #[arg(long)]
+    pub max_updates: Option<u64>,
+    /// Stop after this many collected episodes (0 = no limit).
+    #[arg(long)]
+    pub max_episodes: Option<u64>,
+    /// Stop after this many minutes (0 = no limit).
+    #[arg(long)]
+    pub max_minutes: Option<f64>,
+}
+
+impl ConfigArgs {
+    /// Preset or file, then flags; validated.
+    pub fn resolve(&self) -> Result<RunConfig> {
+        let mut c = match (&self.config, &self.preset) {
+            (Some(_), Some(_)) => bail!("give --config or --preset, not both"),
+            (Some(f), None) => RunConfig::from_toml_file(f)?,
+            (None, Some(p)) => RunConfig::preset(p)?,
+            (None, None) => RunConfig::default(),
+        };
+        if let Some(s) = &self.scenario {
+            c.scenario = ScenarioConfig::by_name(s)?;
+        }
+        if let Some(n) = self.agents {
+            c.scenario = with_agents(&c.scenario, n);
+        }
+        if let Some(m) = &self.method {
+            c.method = m.clone();
+        }
+        if let Some(r) = &self.run {
+            c.run = r.clone();
+        }
+        if let Some(d) = &self.run_dir {
+            c.run_dir = Some(d.clone());
+        }
+        if let Some(s) = self.seed {
+            c.seed = s;
+        }
+        if let Some(e) = self.envs_per_actor {
+            c.actor.envs = e;
+        }
+        if let Some(u) = self.max_updates {
+            c.learner.max_updates = u;
+        }
+        if let Some(e) = self.max_episodes {
+            c.learner.max_episodes = e;
+        }
+        if let Some(m) = self.max_minutes {
+            c.learner.max_minutes = m;
+        }
+        c.validate()?;
+        Ok(c)
+    }
+}
+
+/// The scenario with `n` agents (navigation: and `n` landmarks, the paper's transfer test).
+pub fn with_agents(s: &ScenarioConfig, n: usize) -> ScenarioConfig {
+    let mut s = s.clone();
+    match &mut s {
+        ScenarioConfig::Navigation(c) => {
+            c.n_agents = n;
+            c.n_landmarks = n;
+        }
+        ScenarioConfig::Pushball(c) => c.n_agents = n,
+        ScenarioConfig::PredatorPrey(c) => c.n_predators = n,
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_validate_and_round_trip_through_toml() {
+        for p in PRESETS {
+            let c = RunConfig::preset(p).unwrap();
+            c.validate().unwrap();
+            let back: RunConfig = toml::from_str(&c.to_toml().unwrap()).unwrap();
+            assert_eq!(back, c);
+        }
+    }
+
+    #[test]
+    fn flags_override_the_file_and_bad_values_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("c.toml");
+        std::fs::write(&f, "method = \"ddpg\"\n[scenario]\nscenario = \"navigation\"\nn_agents = 7\n[learner]\nbatch_rows = 700\n").unwrap();
+        let args = ConfigArgs { config: Some(f.clone()), agents: Some(12), ..Default::default() };
+        let c = args.resolve().unwrap();
+        assert_eq!(c.method, "ddpg");
+        assert_eq!(c.learner.batch_rows, 700);
+        let ScenarioConfig::Navigation(n) = &c.scenario else { panic!("navigation expected") };
+        assert_eq!((n.n_agents, n.n_landmarks), (12, 12));
+
+        let e = ConfigArgs { method: Some("maddpg".into()), ..Default::default() }.resolve().unwrap_err();
+        assert!(format!("{e:#}").contains("maddpg"), "{e:#}");
+        std::fs::write(&f, "[learner.hyper]\ngamma = 2.0\n").unwrap();
+        let e = ConfigArgs { config: Some(f.clone()), ..Default::default() }.resolve().unwrap_err();
+        assert!(format!("{e:#}").contains("gamma"), "{e:#}");
+        std::fs::write(&f, "[learner]\nbatch_size = 5\n").unwrap();
+        let e = ConfigArgs { config: Some(f), ..Default::default() }.resolve().unwrap_err();
+        assert!(format!("{e:#}").contains("batch_size"), "unknown fields are refused: {e:#}");
+    }
+}

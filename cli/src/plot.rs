@@ -1,0 +1,206 @@
+//! `atoc plot`: learning curves from `<run>/metrics.jsonl` as a PNG: per-episode return and every
+//! scenario metric against episodes (raw points faint, moving average bold), and learner losses.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use plotters::prelude::*;
+
+#[derive(Debug, clap::Args)]
+pub struct PlotArgs {
+    /// Run directory holding metrics.jsonl.
+    pub run_dir: PathBuf,
+    /// Output PNG (default <run>/learning_curves.png).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Moving-average window in episodes.
+    #[arg(long, default_value_t = 20)]
+    pub window: usize,
+    /// TTF font for labels (default: DejaVu Sans from the usual system places).
+    #[arg(long)]
+    pub font: Option<PathBuf>,
+}
+
+/// Named series of (x, y) points.
+type Series = BTreeMap<String, Vec<(f64, f64)>>;
+
+pub fn run(a: PlotArgs) -> Result<()> {
+    anyhow::ensure!(a.window >= 1, "--window 0 is invalid: must be >= 1");
+    let path = a.run_dir.join("metrics.jsonl");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let (episodes, learner) = parse(&text);
+    if episodes.is_empty() {
+        bail!("{} has no episode lines yet", path.display());
+    }
+    register_font(a.font.as_deref())?;
+    let out = a.out.clone().unwrap_or_else(|| a.run_dir.join("learning_curves.png"));
+    draw(&out, &episodes, &learner, a.window)?;
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// Episode series of the first team (x = episodes so far) and learner series (x = updates).
+/// Lines that do not parse are skipped: a crash may have cut the last one.
+fn parse(text: &str) -> (Series, Series) {
+    let mut ep = Series::new();
+    let mut lr = Series::new();
+    let mut first_team: Option<String> = None;
+    for v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
+        match v["kind"].as_str() {
+            Some("episode") => {
+                let team = v["team"].as_str().unwrap_or_default().to_string();
+                if first_team.get_or_insert_with(|| team.clone()) != &team {
+                    continue;
+                }
+                let x = v["episodes_total"].as_f64().unwrap_or(0.0);
+                push(&mut ep, "return", x, &v["return"]);
+                push(&mut ep, "comm_rate", x, &v["comm_rate"]);
+                if let Some(m) = v["metrics"].as_object() {
+                    for (k, y) in m {
+                        push(&mut ep, k, x, y);
+                    }
+                }
+            }
+            Some("interval") => {
+                let x = v["updates"].as_f64().unwrap_or(0.0);
+                for k in ["critic_loss", "actor_loss", "q_mean", "attention_loss"] {
+                    push(&mut lr, k, x, &v[k]);
+                }
+            }
+            _ => {}
+        }
+    }
+    (ep, lr)
+}
+
+fn push(s: &mut Series, k: &str, x: f64, y: &serde_json::Value) {
+    if let Some(y) = y.as_f64().filter(|y| y.is_finite()) {
+        s.entry(k.to_string()).or_default().push((x, y));
+    }
+}
+
+fn moving_average(p: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
+    let mut out = Vec::with_capacity(p.len());
+    let mut sum = 0.0;
+    for (i, &(x, y)) in p.iter().enumerate() {
+        sum += y;
+        if i >= w {
+            sum -= p[i - w].1;
+        }
+        out.push((x, sum / (i + 1).min(w) as f64));
+    }
+    out
+}
+
+fn register_font(explicit: Option<&Path>) -> Result<()> {
+    const PLACES: [&str; 3] = [
+        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+        "/usr/share/fonts/TTF/DejaVuSans.ttf",
+        "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+    ];
+    let path = match explicit {
+        Some(p) => p.to_path_buf(),
+        None => PLACES.iter().map(PathBuf::from).find(|p| p.is_file()).with_context(|| {
+            format!("no font found in {PLACES:?}: install fonts-dejavu-core or pass --font FILE.ttf")
+        })?,
+    };
+    let bytes = std::fs::read(&path).with_context(|| format!("reading font {}", path.display()))?;
+    // plotters keeps registered fonts for the whole process.
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+        .map_err(|_| anyhow::anyhow!("{} is not a usable TTF font", path.display()))
+}
+
+fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Result<()> {
+    let panels: Vec<(&String, &Vec<(f64, f64)>, &str)> = episodes
+        .iter()
+        .map(|(k, v)| (k, v, "episodes"))
+        .chain(learner.iter().filter(|(_, v)| !v.is_empty()).map(|(k, v)| (k, v, "updates")))
+        .collect();
+    let cols = 3;
+    let rows = panels.len().div_ceil(cols);
+    let root = BitMapBackend::new(out, (1500, 380 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    for (area, (name, pts, xlabel)) in root.split_evenly((rows, cols)).iter().zip(&panels) {
+        draw_panel(area, name, pts, xlabel, window)?;
+    }
+    root.present().with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, name: &str, pts: &[(f64, f64)], xlabel: &str, window: usize) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let (x0, x1) = bounds(pts.iter().map(|p| p.0));
+    let (y0, y1) = bounds(pts.iter().map(|p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(name, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart.configure_mesh().x_desc(xlabel).label_style(("sans-serif", 14)).draw().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart
+        .draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 1, BLUE.mix(0.25).filled())))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart
+        .draw_series(LineSeries::new(moving_average(pts, window), RED.stroke_width(2)))
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok(())
+}
+
+fn bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    let pad = ((hi - lo) * 0.05).max(1e-6);
+    (lo - pad, hi + pad)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_episode_and_interval_lines_and_skips_a_cut_line() {
+        let text = concat!(
+            r#"{"kind":"episode","team":"agents","episodes_total":1,"return":-3.0,"comm_rate":0.5,"metrics":{"collisions":4.0}}"#,
+            "\n",
+            r#"{"kind":"episode","team":"prey","episodes_total":1,"return":9.0,"comm_rate":0.0,"metrics":{}}"#,
+            "\n",
+            r#"{"kind":"interval","updates":50,"critic_loss":0.25,"actor_loss":1.0,"q_mean":-2.0,"attention_loss":0.6}"#,
+            "\n",
+            r#"{"kind":"episode","team":"agents","episodes_tot"#,
+        );
+        let (ep, lr) = parse(text);
+        assert_eq!(ep["return"], vec![(1.0, -3.0)]);
+        assert_eq!(ep["collisions"], vec![(1.0, 4.0)]);
+        assert_eq!(lr["critic_loss"], vec![(50.0, 0.25)]);
+    }
+
+    #[test]
+    fn moving_average_uses_a_trailing_window() {
+        let p: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, i as f64)).collect();
+        let m = moving_average(&p, 2);
+        assert_eq!(m.iter().map(|p| p.1).collect::<Vec<_>>(), vec![0.0, 0.5, 1.5, 2.5, 3.5]);
+    }
+
+    #[test]
+    fn writes_a_png() {
+        if register_font(None).is_err() {
+            eprintln!("no system font: skipping the PNG check");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut ep = Series::new();
+        ep.insert("return".into(), (0..50).map(|i| (i as f64, -(50 - i) as f64)).collect());
+        let out = dir.path().join("c.png");
+        draw(&out, &ep, &Series::new(), 5).unwrap();
+        let bytes = std::fs::read(&out).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+    }
+}

@@ -1,0 +1,81 @@
+//! Checks that go beyond decoding (which `proto` did): the message belongs to this run and to a
+//! known team, its sizes match that team's networks, and its actor field matches its key.
+//! Then converts wire steps into replay joint steps.
+
+use atoc_model::Group;
+use atoc_proto::ExperienceBatch;
+
+use crate::replay::JointStep;
+
+/// Why a decoded message was still refused; counted by `reason()` in the learner status.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Reject {
+    #[error("bad key: {0}")]
+    Key(String),
+    #[error("unknown team {0:?}")]
+    UnknownTeam(String),
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+}
+
+impl Reject {
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Reject::Key(_) => "key",
+            Reject::UnknownTeam(_) => "unknown_team",
+            Reject::Shape(_) => "shape_mismatch",
+        }
+    }
+}
+
+/// `(team, actor)` of an `exp`/`dq` key of this run whose actor segment matches the message.
+pub fn stream_of(key: &str, run: &str, msg_actor: &str) -> Result<(String, String), Reject> {
+    let k = atoc_proto::keys::parse_stream_key(key).map_err(|e| Reject::Key(e.to_string()))?;
+    if k.run != run {
+        return Err(Reject::Key(format!("{key}: run {:?} is not this run {run:?}", k.run)));
+    }
+    if k.actor != msg_actor {
+        return Err(Reject::Key(format!("{key}: message says actor {msg_actor:?}")));
+    }
+    Ok((k.team.to_string(), k.actor.to_string()))
+}
+
+/// The batch's steps as replay joint steps, after checking its sizes against the team's.
+pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim: usize) -> Result<Vec<JointStep>, Reject> {
+    let got = (b.n_agents as usize, b.obs_dim as usize, b.act_dim as usize);
+    if got != (n_agents, obs_dim, act_dim) {
+        return Err(Reject::Shape(format!(
+            "batch from {} has (n_agents, obs_dim, act_dim) = {got:?}, the team has {:?}",
+            b.actor,
+            (n_agents, obs_dim, act_dim)
+        )));
+    }
+    Ok(b.steps
+        .iter()
+        .map(|s| JointStep {
+            obs: s.obs.data.clone().into(),
+            actions: s.actions.data.clone().into(),
+            rewards: s.rewards.data.clone().into(),
+            next_obs: s.next_obs.data.clone().into(),
+            terminal: s.terminal,
+            groups: s
+                .groups
+                .iter()
+                .map(|g| Group { initiator: g.initiator as usize, members: g.members.iter().map(|&m| m as usize).collect() })
+                .collect(),
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_of_other_runs_or_actors_are_refused() {
+        assert_eq!(stream_of("atoc/r1/exp/agents/a0", "r1", "a0").unwrap(), ("agents".into(), "a0".into()));
+        assert_eq!(stream_of("atoc/r2/exp/agents/a0", "r1", "a0").unwrap_err().reason(), "key");
+        assert_eq!(stream_of("atoc/r1/exp/agents/a0", "r1", "a1").unwrap_err().reason(), "key");
+        assert_eq!(stream_of("atoc/r1/weights/agents", "r1", "a1").unwrap_err().reason(), "key");
+    }
+}

@@ -1,0 +1,17 @@
+//! The learner: replay of joint steps, the ATOC/DDPG updates, attention training on ΔQ, weight
+//! publishing, checkpoints and metrics, as one process that talks to actors only through Zenoh.
+
+pub mod batch;
+pub mod checkpoint;
+pub mod ingest;
+pub mod limiter;
+pub mod metrics;
+pub mod replay;
+pub mod service;
+pub mod settings;
+mod targets;
+pub mod trainer;
+
+pub use service::{LearnerConfig, LearnerSummary, TeamSpec, run};
+pub use settings::LearnerSettings;
+pub use trainer::{Hyper, TeamTrainer};

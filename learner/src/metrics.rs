@@ -1,0 +1,100 @@
+//! `<run>/metrics.jsonl`: one JSON object per line, `"kind": "episode"` for each finished
+//! actor-episode and `"kind": "interval"` for periodic learner statistics. Lines are flushed as
+//! written so a crash loses at most the line being written.
+
+use std::fs::{File, OpenOptions};
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use serde::Serialize;
+
+pub struct MetricsLog {
+    out: BufWriter<File>,
+}
+
+/// One finished episode as an actor reported it.
+#[derive(Debug, Clone, Serialize)]
+pub struct EpisodeLine<'a> {
+    pub kind: &'static str,
+    pub time_s: f64,
+    pub actor: &'a str,
+    pub team: &'a str,
+    pub episode: u64,
+    pub policy_version: u64,
+    pub episodes_total: u64,
+    pub updates: u64,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub comm_rate: f64,
+    pub metrics: &'a std::collections::BTreeMap<String, f64>,
+}
+
+/// Learner statistics over the last interval.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct IntervalLine {
+    pub kind: &'static str,
+    pub time_s: f64,
+    pub updates: u64,
+    pub version: u64,
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub updates_per_s: f64,
+    pub agent_steps_per_s: f64,
+    pub buffer_fill: u64,
+    pub critic_loss: f64,
+    pub actor_loss: f64,
+    pub attention_loss: f64,
+    pub q_mean: f64,
+    pub policy_lag: f64,
+    pub rejected: u64,
+    /// Share of loop time spent outside updates (decode, replay, publishing).
+    pub overhead_share: f64,
+}
+
+impl MetricsLog {
+    /// Appends to an existing log (a resumed run continues its curve).
+    pub fn open(path: &Path) -> std::io::Result<Self> {
+        let f = OpenOptions::new().create(true).append(true).open(path)?;
+        Ok(Self { out: BufWriter::new(f) })
+    }
+
+    pub fn write<T: Serialize>(&mut self, line: &T) -> std::io::Result<()> {
+        serde_json::to_writer(&mut self.out, line)?;
+        self.out.write_all(b"\n")?;
+        self.out.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lines_append_across_reopen_and_parse_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("metrics.jsonl");
+        let m = std::collections::BTreeMap::from([("collisions".to_string(), 3.0)]);
+        let ep = EpisodeLine {
+            kind: "episode",
+            time_s: 1.5,
+            actor: "a0",
+            team: "agents",
+            episode: 4,
+            policy_version: 2,
+            episodes_total: 9,
+            updates: 10,
+            ret: -12.5,
+            comm_rate: 0.25,
+            metrics: &m,
+        };
+        MetricsLog::open(&p).unwrap().write(&ep).unwrap();
+        let iv = IntervalLine { kind: "interval", updates: 10, ..Default::default() };
+        MetricsLog::open(&p).unwrap().write(&iv).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        assert_eq!(lines.len(), 2);
+        assert_eq!(lines[0]["return"], -12.5);
+        assert_eq!(lines[0]["metrics"]["collisions"], 3.0);
+        assert_eq!(lines[1]["kind"], "interval");
+    }
+}

@@ -1,0 +1,167 @@
+//! The learner's update, attention training and checkpoints, on small networks.
+
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+use atoc_learner::batch::split;
+use atoc_learner::checkpoint::{self, CheckpointState};
+use atoc_learner::replay::JointStep;
+use atoc_learner::{Hyper, TeamTrainer};
+use atoc_model::{Group, Method, ModelConfig};
+
+const N: usize = 6;
+const OBS: usize = 5;
+
+fn small_cfg() -> ModelConfig {
+    ModelConfig {
+        obs_dim: OBS,
+        act_dim: 2,
+        thought_dim: 8,
+        encoder_hidden: 16,
+        policy_hidden: [16, 8],
+        critic_hidden: [16, 8],
+        attention_hidden: 4,
+        lstm_hidden: 4,
+    }
+}
+
+fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
+    (0..n)
+        .map(|_| {
+            let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
+            let obs = v(N * OBS);
+            // Reward depends on the observation, so the critic has something to fit.
+            let rewards: Box<[f32]> = (0..N).map(|i| obs[i * OBS]).collect();
+            JointStep {
+                obs,
+                actions: v(N * 2),
+                rewards,
+                next_obs: v(N * OBS),
+                terminal: false,
+                groups: vec![Group { initiator: 0, members: vec![0, 1, 2] }, Group { initiator: 3, members: vec![3, 2, 4] }],
+            }
+        })
+        .collect()
+}
+
+fn trainer(method: Method) -> TeamTrainer {
+    let dev = atoc_model::cpu_device();
+    dev.seed(11);
+    TeamTrainer::new("agents", method, small_cfg(), Hyper { tau: 0.05, ..Hyper::default() }, &dev)
+}
+
+#[test]
+fn repeated_updates_fit_the_critic_for_every_method() {
+    for method in [Method::Atoc, Method::Ddpg, Method::CommNet, Method::BiCNet] {
+        let mut rng = StdRng::seed_from_u64(5);
+        let data = steps(&mut rng, 16);
+        let refs: Vec<&JointStep> = data.iter().collect();
+        let batch = split(&refs, method, N, OBS, 2);
+        let mut t = trainer(method);
+        let first = t.update(&batch);
+        let mut last = first;
+        for _ in 0..150 {
+            last = t.update(&batch);
+        }
+        assert!(first.critic_loss.is_finite() && last.critic_loss.is_finite());
+        assert!(
+            last.critic_loss < 0.5 * first.critic_loss,
+            "{method}: critic loss {} -> {} should fall on a fixed batch",
+            first.critic_loss,
+            last.critic_loss
+        );
+        let want_phases = if method == Method::Atoc { 2 } else { 1 };
+        assert_eq!(last.phases, want_phases, "{method}");
+    }
+}
+
+#[test]
+fn attention_learns_its_normalised_delta_q_labels() {
+    let mut t = trainer(Method::Atoc);
+    let mut rng = StdRng::seed_from_u64(2);
+    // Thoughts whose first unit decides ΔQ: high first unit, communication helped.
+    let k = 32;
+    let thoughts: Vec<f32> = (0..k * 8).map(|i| if i % 8 == 0 { (i / 8 % 2) as f32 } else { rng.random_range(0.0..0.1) }).collect();
+    let dq: Vec<f32> = (0..k).map(|i| if i % 2 == 1 { 3.0 } else { -1.0 }).collect();
+    let first = t.train_attention(&thoughts, &dq).unwrap();
+    let mut last = first;
+    for _ in 0..300 {
+        last = t.train_attention(&thoughts, &dq).unwrap();
+    }
+    assert!(last < first * 0.5, "BCE {first} -> {last}");
+    assert!(t.train_attention(&thoughts[..8], &dq).is_none(), "mismatched sizes are refused");
+    let nets = t.online();
+    let h = atoc_model::tensor2(&thoughts, k, 8, &atoc_model::cpu_device());
+    let p = atoc_model::to_vec(nets.attention.probs(h));
+    assert!(p[1] > 0.8 && p[0] < 0.2, "p(helped) {} p(not) {}", p[1], p[0]);
+}
+
+#[test]
+fn a_checkpoint_restores_networks_targets_and_optimisers_exactly() {
+    let mut rng = StdRng::seed_from_u64(8);
+    let data = steps(&mut rng, 8);
+    let refs: Vec<&JointStep> = data.iter().collect();
+    let batch = split(&refs, Method::Atoc, N, OBS, 2);
+    let mut a = trainer(Method::Atoc);
+    for _ in 0..5 {
+        a.update(&batch);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let state = CheckpointState {
+        updates: 5,
+        version: 2,
+        env_steps: 40,
+        episodes: 3,
+        warmup_end: Some(10),
+        method: "atoc".into(),
+        teams: vec!["agents".into()],
+        config: serde_json::json!({"run": "t"}),
+    };
+    let path = checkpoint::write(dir.path(), &state, std::slice::from_ref(&a)).unwrap();
+    assert!(path.join("agents.safetensors").is_file());
+
+    let mut b = [trainer(Method::Atoc)];
+    b[0].update(&batch); // diverge first, so a load that does nothing would show
+    let got = checkpoint::load(&checkpoint::latest(dir.path()).unwrap(), &mut b).unwrap();
+    assert_eq!(got, state);
+    assert_eq!(a.export(), b[0].export(), "online weights restored bit-exactly");
+    // Same optimiser state and targets: the next update is identical too.
+    let (sa, sb) = (a.update(&batch), b[0].update(&batch));
+    assert_eq!(sa.critic_loss, sb.critic_loss);
+    assert_eq!(a.export(), b[0].export());
+}
+
+#[test]
+fn checkpoints_are_pruned_and_a_corrupt_one_is_a_clear_error() {
+    let t = trainer(Method::Ddpg);
+    let dir = tempfile::tempdir().unwrap();
+    let mut state = CheckpointState {
+        updates: 0,
+        version: 0,
+        env_steps: 0,
+        episodes: 0,
+        warmup_end: None,
+        method: "ddpg".into(),
+        teams: vec!["agents".into()],
+        config: serde_json::Value::Null,
+    };
+    for u in 1..=5 {
+        state.updates = u;
+        checkpoint::write(dir.path(), &state, std::slice::from_ref(&t)).unwrap();
+    }
+    let all = checkpoint::list(dir.path());
+    assert_eq!(all.len(), checkpoint::KEEP);
+    let newest = checkpoint::latest(dir.path()).unwrap();
+    assert!(newest.ends_with("ckpt-000000000005"));
+    // A half-written temp dir (a crash mid-write) is never taken for a checkpoint.
+    std::fs::create_dir(dir.path().join(".ckpt-000000000006.tmp-1")).unwrap();
+    assert_eq!(checkpoint::latest(dir.path()).unwrap(), newest);
+
+    std::fs::write(newest.join("agents.critic.bpk"), b"not a burn record").unwrap();
+    let err = checkpoint::load(&newest, &mut [trainer(Method::Ddpg)]).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("corrupt") && msg.contains("critic"), "{msg}");
+    std::fs::write(newest.join("state.json"), b"{").unwrap();
+    let msg = format!("{:#}", checkpoint::load(&newest, &mut [trainer(Method::Ddpg)]).unwrap_err());
+    assert!(msg.contains("state.json"), "{msg}");
+}
