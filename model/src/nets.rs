@@ -190,6 +190,13 @@ impl Attention {
     pub fn probs(&self, h: Tensor<2>) -> Tensor<2> {
         sigmoid(self.logits(h))
     }
+
+    /// Mean binary cross-entropy against soft labels `y ∈ [0, 1]` (`[B, 1]`, the normalised ΔQ),
+    /// in the overflow-free form `max(x, 0) − x·y + ln(1 + e^{−|x|})` on the logits `x`.
+    pub fn bce_loss(&self, h: Tensor<2>, labels: Tensor<2>) -> Tensor<1> {
+        let x = self.logits(h);
+        (relu(x.clone()) - x.clone() * labels + x.abs().neg().exp().log1p()).mean()
+    }
 }
 
 impl TeamNets {

@@ -2,7 +2,7 @@
 //! index tensors precomputed once and reused for every forward pass on the same device.
 
 use std::ops::Range;
-use std::sync::OnceLock;
+use std::sync::Mutex;
 
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
@@ -66,7 +66,7 @@ impl CommPlan {
 
     pub fn try_commnet(segments: Vec<Range<usize>>) -> Result<Self, PlanError> {
         check_segments(&segments, usize::MAX)?;
-        Ok(CommPlan::Mean(MeanPlan { segments, cache: OnceLock::new() }))
+        Ok(CommPlan::Mean(MeanPlan { segments, cache: DeviceCache::default() }))
     }
 
     /// The BiCNet plan: each segment is one sequence in index order; `n_rows` is the batch size.
@@ -116,6 +116,37 @@ fn check_segments(segments: &[Range<usize>], n_rows: usize) -> Result<(), PlanEr
     Ok(())
 }
 
+/// Tensors built once per device: a plan is typically used on the plain device (target actor)
+/// and the autodiff device (online actor) in the same update.
+#[derive(Debug)]
+struct DeviceCache<T> {
+    entries: Mutex<Vec<(Device, T)>>,
+}
+
+// By hand: the derive would demand `T: Default`, which tensors are not.
+impl<T> Default for DeviceCache<T> {
+    fn default() -> Self {
+        Self { entries: Mutex::new(Vec::new()) }
+    }
+}
+
+/// More devices than this in one process is unusual; past it, tensors are rebuilt per call.
+const CACHED_DEVICES: usize = 4;
+
+impl<T: Clone> DeviceCache<T> {
+    fn get_or_build(&self, device: &Device, build: impl FnOnce() -> T) -> T {
+        let mut entries = self.entries.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, t)) = entries.iter().find(|(d, _)| d == device) {
+            return t.clone();
+        }
+        let t = build();
+        if entries.len() < CACHED_DEVICES {
+            entries.push((device.clone(), t.clone()));
+        }
+        t
+    }
+}
+
 /// One wave of disjoint groups, as plain indices.
 #[derive(Debug, Clone)]
 struct Wave {
@@ -136,7 +167,7 @@ pub struct GroupPlan {
     waves: Vec<Wave>,
     /// Bank row holding each row's final `h̃`.
     final_loc: Vec<usize>,
-    cache: OnceLock<(Device, PlanTensors)>,
+    cache: DeviceCache<PlanTensors>,
 }
 
 impl Clone for GroupPlan {
@@ -146,7 +177,7 @@ impl Clone for GroupPlan {
             groups: self.groups.clone(),
             waves: self.waves.clone(),
             final_loc: self.final_loc.clone(),
-            cache: OnceLock::new(),
+            cache: DeviceCache::default(),
         }
     }
 }
@@ -181,7 +212,7 @@ impl GroupPlan {
             groups: groups.to_vec(),
             waves,
             final_loc: loc,
-            cache: OnceLock::new(),
+            cache: DeviceCache::default(),
         })
     }
 
@@ -199,10 +230,9 @@ impl GroupPlan {
         self.waves.len()
     }
 
-    /// The index tensors on `device`, cached for the first device asked for.
+    /// The index tensors on `device`, built on first use there.
     pub(crate) fn tensors(&self, device: &Device) -> PlanTensors {
-        let (cached_dev, cached) = self.cache.get_or_init(|| (device.clone(), self.build(device)));
-        if cached_dev == device { cached.clone() } else { self.build(device) }
+        self.cache.get_or_build(device, || self.build(device))
     }
 
     fn build(&self, device: &Device) -> PlanTensors {
@@ -281,12 +311,12 @@ fn build_wave(groups: &[&Group], loc: &[usize]) -> Wave {
 #[derive(Debug)]
 pub struct MeanPlan {
     segments: Vec<Range<usize>>,
-    cache: OnceLock<(Device, usize, MeanTensors)>,
+    cache: DeviceCache<(usize, MeanTensors)>,
 }
 
 impl Clone for MeanPlan {
     fn clone(&self) -> Self {
-        Self { segments: self.segments.clone(), cache: OnceLock::new() }
+        Self { segments: self.segments.clone(), cache: DeviceCache::default() }
     }
 }
 
@@ -308,9 +338,9 @@ impl MeanPlan {
     }
 
     pub(crate) fn tensors(&self, n_rows: usize, device: &Device) -> MeanTensors {
-        let (d, n, t) =
-            self.cache.get_or_init(|| (device.clone(), n_rows, self.build(n_rows, device)));
-        if d == device && *n == n_rows { t.clone() } else { self.build(n_rows, device) }
+        let (n, t) = self.cache.get_or_build(device, || (n_rows, self.build(n_rows, device)));
+        // A CommNet plan serves batches of one size; another size is valid, just not cached.
+        if n == n_rows { t } else { self.build(n_rows, device) }
     }
 
     fn build(&self, n_rows: usize, device: &Device) -> MeanTensors {

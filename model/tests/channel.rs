@@ -206,3 +206,10 @@ fn invalid_plans_are_errors_naming_the_problem() {
     assert!(CommPlan::try_commnet(vec![0..4, 3..6]).is_err());
     assert!(CommPlan::try_bicnet(vec![0..4], 3).is_err());
 }
+
+#[test]
+fn plans_can_be_shared_between_threads() {
+    fn send_sync<T: Send + Sync>() {}
+    send_sync::<CommPlan>();
+    send_sync::<ActorNet>();
+}

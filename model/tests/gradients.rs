@@ -135,3 +135,28 @@ fn valid_copy_computes_the_same_actions() {
     let b = to_vec(plain.act(tensor2(&obs, N, cfg.obs_dim, &cpu_device()), &plan));
     assert_eq!(a, b);
 }
+
+#[test]
+fn attention_bce_matches_the_textbook_formula_and_trains_the_unit() {
+    use atoc_model::Attention;
+    let cfg = small_cfg();
+    let dev = cpu_device().autodiff();
+    let att = Attention::new(&cfg, &dev);
+    let mut r = rng(25);
+    let n = 6;
+    let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &dev);
+    let labels: Vec<f32> = vec![0.0, 0.2, 0.5, 0.7, 1.0, 0.9];
+    let y = tensor2(&labels, n, 1, &dev);
+    let loss = att.bce_loss(h.clone(), y);
+    let p = to_vec(att.probs(h));
+    let want: f64 = p
+        .iter()
+        .zip(&labels)
+        .map(|(&p, &y)| -(y as f64 * (p as f64).ln() + (1.0 - y as f64) * (1.0 - p as f64).ln()))
+        .sum::<f64>()
+        / n as f64;
+    let got = to_vec(loss.clone())[0] as f64;
+    assert!((got - want).abs() < 1e-5, "{got} vs {want}");
+    let grads = loss.backward();
+    assert!(att.l1.weight.val().grad(&grads).is_some());
+}
