@@ -204,7 +204,9 @@ impl Actor {
             return;
         };
         let p = &mut self.rollout.policies[t];
-        if w.version <= p.version {
+        // Not `<=`: a learner restarted without --resume counts versions from 1 again, and its
+        // weights must still be taken. One learner publishes in order, so "different" means "newer".
+        if w.version == p.version {
             return;
         }
         let tensors: Vec<atoc_model::NamedTensor> = w

@@ -44,10 +44,14 @@ fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
         .collect()
 }
 
-fn trainer(method: Method) -> TeamTrainer {
+fn trainer_with(method: Method, hyper: Hyper) -> TeamTrainer {
     let dev = atoc_model::cpu_device();
     dev.seed(11);
-    TeamTrainer::new("agents", method, small_cfg(), Hyper { tau: 0.05, ..Hyper::default() }, &dev)
+    TeamTrainer::new("agents", method, small_cfg(), hyper, &dev)
+}
+
+fn trainer(method: Method) -> TeamTrainer {
+    trainer_with(method, Hyper { tau: 0.05, ..Hyper::default() })
 }
 
 #[test]
@@ -77,7 +81,8 @@ fn repeated_updates_fit_the_critic_for_every_method() {
 
 #[test]
 fn attention_learns_its_normalised_delta_q_labels() {
-    let mut t = trainer(Method::Atoc);
+    // A larger step than the paper's 1e-3 so that a few hundred steps separate the classes.
+    let mut t = trainer_with(Method::Atoc, Hyper { lr_attention: 1e-2, ..Hyper::default() });
     let mut rng = StdRng::seed_from_u64(2);
     // Thoughts whose first unit decides ΔQ: high first unit, communication helped.
     let k = 32;
