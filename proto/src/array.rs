@@ -77,9 +77,17 @@ impl F32Array {
     }
 
     /// Shape equals `expected`, data length agrees with it, every value finite.
-    pub(crate) fn check(&self, field: impl Fn() -> String, expected: &[u64]) -> Result<(), ProtoError> {
+    pub(crate) fn check(
+        &self,
+        field: impl Fn() -> String,
+        expected: &[u64],
+    ) -> Result<(), ProtoError> {
         let same_shape = self.shape.len() == expected.len()
-            && self.shape.iter().zip(expected).all(|(&a, &b)| u64::from(a) == b);
+            && self
+                .shape
+                .iter()
+                .zip(expected)
+                .all(|(&a, &b)| u64::from(a) == b);
         if !same_shape {
             return Err(ProtoError::Shape {
                 field: format!("{}.shape", field()),

@@ -23,11 +23,7 @@ pub enum ProtoError {
     },
     /// The whole payload is larger than [`crate::limits::MAX_MESSAGE_BYTES`] (or a tensor limit).
     #[error("{what} is {size} bytes, over the limit of {limit} bytes")]
-    TooLarge {
-        what: String,
-        size: u64,
-        limit: u64,
-    },
+    TooLarge { what: String, size: u64, limit: u64 },
     /// A count or dimension outside its documented range.
     #[error("{field} = {value} is outside the allowed range {min}..={max}")]
     OutOfRange {
@@ -67,7 +63,9 @@ pub enum ProtoError {
     #[error("{field}: {value:?} appears more than once")]
     Duplicate { field: String, value: String },
     /// A weights message whose tensors do not hash to its `checksum`.
-    #[error("weights checksum mismatch: message says {declared:#018x}, tensors hash to {computed:#018x}")]
+    #[error(
+        "weights checksum mismatch: message says {declared:#018x}, tensors hash to {computed:#018x}"
+    )]
     Checksum { declared: u64, computed: u64 },
     /// The key expression a message arrived on disagrees with the message (e.g. another actor's id).
     #[error("key {key:?}: {detail}")]

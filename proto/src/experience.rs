@@ -6,7 +6,9 @@ use crate::array::F32Array;
 use crate::codec::Message;
 use crate::error::ProtoError;
 use crate::keys::last_segment_is;
-use crate::limits::{MAX_AGENTS, MAX_DIM, MAX_DQ_SAMPLES, MAX_GROUPS_PER_STEP, MAX_STEPS_PER_BATCH};
+use crate::limits::{
+    MAX_AGENTS, MAX_DIM, MAX_DQ_SAMPLES, MAX_GROUPS_PER_STEP, MAX_STEPS_PER_BATCH,
+};
 use crate::validate::{check_len, check_range, check_schema, validate_name};
 
 /// One communication group: agent indices in the order the channel saw them, initiator first.
@@ -68,10 +70,20 @@ impl Message for ExperienceBatch {
     fn validate(&self) -> Result<(), ProtoError> {
         check_schema(Self::NAME, self.schema)?;
         validate_name("actor", &self.actor)?;
-        check_range(|| "n_agents".into(), self.n_agents.into(), 1, MAX_AGENTS.into())?;
+        check_range(
+            || "n_agents".into(),
+            self.n_agents.into(),
+            1,
+            MAX_AGENTS.into(),
+        )?;
         check_range(|| "obs_dim".into(), self.obs_dim.into(), 1, MAX_DIM.into())?;
         check_range(|| "act_dim".into(), self.act_dim.into(), 1, MAX_DIM.into())?;
-        check_len(|| "steps.len".into(), self.steps.len(), 1, MAX_STEPS_PER_BATCH)?;
+        check_len(
+            || "steps.len".into(),
+            self.steps.len(),
+            1,
+            MAX_STEPS_PER_BATCH,
+        )?;
         let mut seen = GroupScratch::new(self.n_agents);
         for (i, step) in self.steps.iter().enumerate() {
             self.validate_step(i, step, &mut seen)?;
@@ -84,19 +96,33 @@ impl Message for ExperienceBatch {
     }
 
     fn size_hint(&self) -> usize {
-        let per_step = self.n_agents as usize * (2 * self.obs_dim as usize + self.act_dim as usize + 1) * 4;
+        let per_step =
+            self.n_agents as usize * (2 * self.obs_dim as usize + self.act_dim as usize + 1) * 4;
         256 + self.steps.len() * (per_step + 64 + 16 * self.n_agents as usize)
     }
 }
 
 impl ExperienceBatch {
-    fn validate_step(&self, i: usize, step: &Step, seen: &mut GroupScratch) -> Result<(), ProtoError> {
-        let (n, od, ad) = (u64::from(self.n_agents), u64::from(self.obs_dim), u64::from(self.act_dim));
+    fn validate_step(
+        &self,
+        i: usize,
+        step: &Step,
+        seen: &mut GroupScratch,
+    ) -> Result<(), ProtoError> {
+        let (n, od, ad) = (
+            u64::from(self.n_agents),
+            u64::from(self.obs_dim),
+            u64::from(self.act_dim),
+        );
         step.obs.check(|| format!("steps[{i}].obs"), &[n, od])?;
-        step.actions.check(|| format!("steps[{i}].actions"), &[n, ad])?;
+        step.actions
+            .check(|| format!("steps[{i}].actions"), &[n, ad])?;
         step.rewards.check(|| format!("steps[{i}].rewards"), &[n])?;
-        step.next_obs.check(|| format!("steps[{i}].next_obs"), &[n, od])?;
-        validate_groups(&step.groups, self.n_agents, seen, &|| format!("steps[{i}].groups"))
+        step.next_obs
+            .check(|| format!("steps[{i}].next_obs"), &[n, od])?;
+        validate_groups(&step.groups, self.n_agents, seen, &|| {
+            format!("steps[{i}].groups")
+        })
     }
 }
 
@@ -134,8 +160,16 @@ fn validate_groups(
     let step_stamp = seen.next_stamp();
     for (g, group) in groups.iter().enumerate() {
         let at = || format!("{}[{g}]", field());
-        let bad = |detail: String| ProtoError::Group { field: at(), detail };
-        check_len(|| format!("{}.members.len", at()), group.members.len(), 1, n_agents as usize)?;
+        let bad = |detail: String| ProtoError::Group {
+            field: at(),
+            detail,
+        };
+        check_len(
+            || format!("{}.members.len", at()),
+            group.members.len(),
+            1,
+            n_agents as usize,
+        )?;
         if group.members[0] != group.initiator {
             return Err(bad(format!(
                 "members[0] = {} but initiator = {}; the initiator must come first",
@@ -143,20 +177,30 @@ fn validate_groups(
             )));
         }
         if group.initiator >= n_agents {
-            return Err(bad(format!("initiator {} is not < n_agents = {n_agents}", group.initiator)));
+            return Err(bad(format!(
+                "initiator {} is not < n_agents = {n_agents}",
+                group.initiator
+            )));
         }
         let init = group.initiator as usize;
         if seen.initiator_mark[init] == step_stamp {
-            return Err(bad(format!("agent {} already initiated an earlier group in this step", group.initiator)));
+            return Err(bad(format!(
+                "agent {} already initiated an earlier group in this step",
+                group.initiator
+            )));
         }
         seen.initiator_mark[init] = step_stamp;
         let group_stamp = seen.next_stamp();
         for (k, &m) in group.members.iter().enumerate() {
             if m >= n_agents {
-                return Err(bad(format!("members[{k}] = {m} is not < n_agents = {n_agents}")));
+                return Err(bad(format!(
+                    "members[{k}] = {m} is not < n_agents = {n_agents}"
+                )));
             }
             if seen.member_mark[m as usize] == group_stamp {
-                return Err(bad(format!("agent {m} appears twice (again at members[{k}])")));
+                return Err(bad(format!(
+                    "agent {m} appears twice (again at members[{k}])"
+                )));
             }
             seen.member_mark[m as usize] = group_stamp;
         }
@@ -199,12 +243,18 @@ impl Message for DeltaQBatch {
     fn validate(&self) -> Result<(), ProtoError> {
         check_schema(Self::NAME, self.schema)?;
         validate_name("actor", &self.actor)?;
-        check_range(|| "thought_dim".into(), self.thought_dim.into(), 1, MAX_DIM.into())?;
+        check_range(
+            || "thought_dim".into(),
+            self.thought_dim.into(),
+            1,
+            MAX_DIM.into(),
+        )?;
         let k = self.delta_q.shape.first().copied().unwrap_or(0);
         check_len(|| "delta_q.shape[0]".into(), k as usize, 0, MAX_DQ_SAMPLES)?;
         let k = u64::from(k);
         self.delta_q.check(|| "delta_q".into(), &[k])?;
-        self.thoughts.check(|| "thoughts".into(), &[k, self.thought_dim.into()])
+        self.thoughts
+            .check(|| "thoughts".into(), &[k, self.thought_dim.into()])
     }
 
     fn check_key(&self, key: &str) -> Result<(), ProtoError> {

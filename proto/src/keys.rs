@@ -63,7 +63,10 @@ pub fn alive_all(run: &str) -> String {
 
 /// Validates `(kind, name)` pairs, then joins them with `build`; e.g.
 /// `checked(&[("run", run), ("team", team), ("actor", actor)], || experience(run, team, actor))`.
-pub fn checked(parts: &[(&str, &str)], build: impl FnOnce() -> String) -> Result<String, ProtoError> {
+pub fn checked(
+    parts: &[(&str, &str)],
+    build: impl FnOnce() -> String,
+) -> Result<String, ProtoError> {
     for (kind, name) in parts {
         validate_name(kind, name)?;
     }
@@ -97,7 +100,12 @@ pub fn parse_stream_key(key: &str) -> Result<StreamKey<'_>, ProtoError> {
     for (kind, name) in [("run", run), ("team", team), ("actor", actor)] {
         validate_name(kind, name)?;
     }
-    Ok(StreamKey { run, stream, team, actor })
+    Ok(StreamKey {
+        run,
+        stream,
+        team,
+        actor,
+    })
 }
 
 /// The message's own id (`actor`, `team`) must be the key's last segment, so one actor cannot

@@ -20,11 +20,12 @@ pub use codec::{Message, decode, decode_from, encode, encode_checked};
 pub use error::ProtoError;
 pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
 pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
-pub use session::{Mode, SessionOptions, open_session};
+pub use session::{BLOCK_WAIT_BEFORE_CLOSE_US, Mode, SessionOptions, open_session};
 pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
-    LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store, put_message,
-    put_message_to, reliable_publisher, serve_latest, status_publisher, store_latest, wait_for_subscribers,
+    LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store,
+    put_message, put_message_to, reliable_publisher, serve_latest, status_publisher, store_latest,
+    wait_for_subscribers,
 };
 pub use validate::{validate_label, validate_name};
 pub use weights::{NamedTensor, Weights};

@@ -44,7 +44,8 @@ impl std::str::FromStr for Mode {
 }
 
 /// How to open a session. Applied on top of `config_file` (or Zenoh's defaults): `mode` and
-/// `multicast_scouting` always, `listen`/`connect` when non-empty, credentials when set.
+/// `multicast_scouting` always, `listen`/`connect` when non-empty, credentials when set. Every
+/// session also lets a blocking put wait 5 minutes (Zenoh's default closes the link after 5 s).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct SessionOptions {
     pub mode: Mode,
@@ -98,8 +99,21 @@ impl SessionOptions {
             None => zenoh::Config::default(),
         };
         insert(&mut config, "mode", &json_str(self.mode.as_str()))?;
-        let scouting = if self.multicast_scouting { "true" } else { "false" };
+        let scouting = if self.multicast_scouting {
+            "true"
+        } else {
+            "false"
+        };
         insert(&mut config, "scouting/multicast/enabled", scouting)?;
+        // Zenoh closes a link whose blocking put has waited 5 s for queue space, losing what was
+        // queued. A learner busy checkpointing may not read for longer than that, so we wait
+        // 5 min. (Not "forever" (-1): zenoh 1.10 then adds Duration::MAX to an Instant and
+        // panics.) A dead peer still ends the wait sooner: its link closes (TCP reset, lease).
+        insert(
+            &mut config,
+            BLOCK_WAIT_KEY,
+            &BLOCK_WAIT_BEFORE_CLOSE_US.to_string(),
+        )?;
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
         }
@@ -109,7 +123,11 @@ impl SessionOptions {
         match (&self.user, &self.password) {
             (Some(user), Some(password)) => {
                 insert(&mut config, "transport/auth/usrpwd/user", &json_str(user))?;
-                insert(&mut config, "transport/auth/usrpwd/password", &json_str(password))?;
+                insert(
+                    &mut config,
+                    "transport/auth/usrpwd/password",
+                    &json_str(password),
+                )?;
             }
             (None, None) => {}
             _ => {
@@ -123,19 +141,31 @@ impl SessionOptions {
     }
 }
 
+/// How long a blocking put may wait for queue space before Zenoh gives up on the link: 5 minutes.
+pub const BLOCK_WAIT_BEFORE_CLOSE_US: u64 = 300_000_000;
+const BLOCK_WAIT_KEY: &str = "transport/link/tx/queue/congestion_control/block/wait_before_close";
+
 /// Opens a session as `opts` say.
 pub async fn open_session(opts: &SessionOptions) -> Result<zenoh::Session, ProtoError> {
     let config = opts.to_config()?;
-    zenoh::open(config)
-        .await
-        .map_err(|e| ProtoError::zenoh(format!("open ({:?} mode, listen {:?}, connect {:?})", opts.mode, opts.listen, opts.connect), e))
+    zenoh::open(config).await.map_err(|e| {
+        ProtoError::zenoh(
+            format!(
+                "open ({:?} mode, listen {:?}, connect {:?})",
+                opts.mode, opts.listen, opts.connect
+            ),
+            e,
+        )
+    })
 }
 
 fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), ProtoError> {
-    config.insert_json5(key, value).map_err(|e| ProtoError::Config {
-        setting: key.into(),
-        detail: format!("{value}: {e}"),
-    })
+    config
+        .insert_json5(key, value)
+        .map_err(|e| ProtoError::Config {
+            setting: key.into(),
+            detail: format!("{value}: {e}"),
+        })
 }
 
 /// A JSON string literal (escapes quotes and backslashes, so endpoints and passwords survive).

@@ -53,7 +53,12 @@ impl EpisodeReport {
         validate_name("team", &self.team)?;
         check_finite_f64(|| format!("finished[{i}].return"), self.ret)?;
         check_finite_f64(|| format!("finished[{i}].comm_rate"), self.comm_rate)?;
-        check_len(|| format!("finished[{i}].metrics.len"), self.metrics.len(), 0, MAX_MAP_ENTRIES)?;
+        check_len(
+            || format!("finished[{i}].metrics.len"),
+            self.metrics.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
         for (name, &value) in &self.metrics {
             validate_label("metric", name)?;
             check_finite_f64(|| format!("finished[{i}].metrics[{name}]"), value)?;
@@ -73,12 +78,22 @@ impl Message for ActorStatus {
         check_schema(Self::NAME, self.schema)?;
         validate_name("actor", &self.actor)?;
         check_finite_f64(|| "recent_return".into(), self.recent_return)?;
-        check_len(|| "metrics.len".into(), self.metrics.len(), 0, MAX_MAP_ENTRIES)?;
+        check_len(
+            || "metrics.len".into(),
+            self.metrics.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
         for (name, &value) in &self.metrics {
             validate_label("metric", name)?;
             check_finite_f64(|| format!("metrics[{name}]"), value)?;
         }
-        check_len(|| "finished.len".into(), self.finished.len(), 0, MAX_MAP_ENTRIES)?;
+        check_len(
+            || "finished.len".into(),
+            self.finished.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
         for (i, ep) in self.finished.iter().enumerate() {
             ep.validate(i)?;
         }
@@ -151,11 +166,21 @@ impl Message for LearnerStatus {
         }
         check_rate("updates_per_s", self.updates_per_s)?;
         check_rate("steps_per_s", self.steps_per_s)?;
-        check_len(|| "per_actor.len".into(), self.per_actor.len(), 0, MAX_MAP_ENTRIES)?;
+        check_len(
+            || "per_actor.len".into(),
+            self.per_actor.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
         for actor in self.per_actor.keys() {
             validate_name("actor", actor)?;
         }
-        check_len(|| "rejected.len".into(), self.rejected.len(), 0, MAX_MAP_ENTRIES)?;
+        check_len(
+            || "rejected.len".into(),
+            self.rejected.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
         for reason in self.rejected.keys() {
             validate_label("rejected reason", reason)?;
         }

@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
+use zenoh::Session;
 use zenoh::Wait;
 use zenoh::key_expr::KeyExpr;
 use zenoh::liveliness::LivelinessToken;
@@ -19,7 +20,6 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::CongestionControl;
 use zenoh::query::Queryable;
 use zenoh::sample::{Sample, SampleKind};
-use zenoh::Session;
 
 use crate::codec::{Message, decode_from, encode_checked};
 use crate::error::ProtoError;
@@ -29,12 +29,18 @@ use crate::keys;
 pub type LatestBytes = Arc<Mutex<Option<Vec<u8>>>>;
 
 /// A publisher for experience, ΔQ and weights: reliable, `CongestionControl::Block`.
-pub async fn reliable_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, ProtoError> {
+pub async fn reliable_publisher(
+    session: &Session,
+    key: &str,
+) -> Result<Publisher<'static>, ProtoError> {
     declare_publisher(session, key, CongestionControl::Block).await
 }
 
 /// A publisher for status reports: `CongestionControl::Drop`, never stalls the caller.
-pub async fn status_publisher(session: &Session, key: &str) -> Result<Publisher<'static>, ProtoError> {
+pub async fn status_publisher(
+    session: &Session,
+    key: &str,
+) -> Result<Publisher<'static>, ProtoError> {
     declare_publisher(session, key, CongestionControl::Drop).await
 }
 
@@ -52,18 +58,24 @@ async fn declare_publisher(
 }
 
 /// Validates, encodes and puts `m`; returns the payload size in bytes.
-pub async fn put_message<M: Message>(publisher: &Publisher<'_>, m: &M) -> Result<usize, ProtoError> {
+pub async fn put_message<M: Message>(
+    publisher: &Publisher<'_>,
+    m: &M,
+) -> Result<usize, ProtoError> {
     let bytes = encode_checked(m)?;
     let len = bytes.len();
-    publisher
-        .put(bytes)
-        .await
-        .map_err(|e| ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e))?;
+    publisher.put(bytes).await.map_err(|e| {
+        ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
+    })?;
     Ok(len)
 }
 
 /// Like [`put_message`] without a declared publisher (blocking congestion control).
-pub async fn put_message_to<M: Message>(session: &Session, key: &str, m: &M) -> Result<usize, ProtoError> {
+pub async fn put_message_to<M: Message>(
+    session: &Session,
+    key: &str,
+    m: &M,
+) -> Result<usize, ProtoError> {
     let bytes = encode_checked(m)?;
     let len = bytes.len();
     session
@@ -83,10 +95,9 @@ pub async fn put_and_store<M: Message>(
     let bytes = encode_checked(m)?;
     let len = bytes.len();
     *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes.clone());
-    publisher
-        .put(bytes)
-        .await
-        .map_err(|e| ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e))?;
+    publisher.put(bytes).await.map_err(|e| {
+        ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
+    })?;
     Ok(len)
 }
 
@@ -101,13 +112,15 @@ pub fn store_latest<M: Message>(latest: &LatestBytes, m: &M) -> Result<usize, Pr
 /// Waits until at least one subscriber matches `publisher`. Zenoh routes a put only to
 /// subscribers it already knows of, so a put made before the learner's subscription has
 /// propagated goes nowhere; actors call this before their first batch.
-pub async fn wait_for_subscribers(publisher: &Publisher<'_>, timeout: Duration) -> Result<(), ProtoError> {
+pub async fn wait_for_subscribers(
+    publisher: &Publisher<'_>,
+    timeout: Duration,
+) -> Result<(), ProtoError> {
     let start = Instant::now();
     loop {
-        let status = publisher
-            .matching_status()
-            .await
-            .map_err(|e| ProtoError::zenoh(format!("matching status of {}", publisher.key_expr()), e))?;
+        let status = publisher.matching_status().await.map_err(|e| {
+            ProtoError::zenoh(format!("matching status of {}", publisher.key_expr()), e)
+        })?;
         if status.matching() {
             return Ok(());
         }
@@ -131,6 +144,7 @@ pub struct Received<M> {
 #[derive(Default)]
 struct QueueStats {
     accepted: AtomicU64,
+    superseded: AtomicU64,
     rejected: Mutex<BTreeMap<String, u64>>,
 }
 
@@ -141,14 +155,20 @@ impl QueueStats {
         *count += 1;
         // 1st, 2nd, 4th, 8th... of each reason: a flood of garbage cannot flood the log.
         if count.is_power_of_two() {
-            tracing::warn!(key, reason = err.reason(), count = *count, "rejected message: {err}");
+            tracing::warn!(
+                key,
+                reason = err.reason(),
+                count = *count,
+                "rejected message: {err}"
+            );
         }
     }
 }
 
 /// A subscription that decodes and validates in Zenoh's receive callback and hands messages over
-/// through a bounded queue. When the queue is full the callback blocks (see the module docs);
-/// what fails to decode is dropped, counted by [`ProtoError::reason`] and logged.
+/// through a bounded queue. What fails to decode is dropped, counted by [`ProtoError::reason`] and
+/// logged. When the queue is full, [`MessageQueue::subscribe`] blocks the callback (back-pressure,
+/// see the module docs) and [`MessageQueue::subscribe_latest`] drops the oldest queued message.
 pub struct MessageQueue<M> {
     // Declared before the subscriber so it drops first: dropping the receiver wakes a callback
     // blocked on a full queue before the subscriber is undeclared.
@@ -158,9 +178,45 @@ pub struct MessageQueue<M> {
     _subscriber: Subscriber<()>,
 }
 
+/// What the receive callback does when the queue is full.
+#[derive(Clone, Copy)]
+enum WhenFull {
+    Block,
+    DropOldest,
+}
+
 impl<M: Message + Send + 'static> MessageQueue<M> {
-    /// Subscribes to `key_expr` (wildcards allowed) with a queue of `capacity` messages (≥ 1).
-    pub async fn subscribe(session: &Session, key_expr: &str, capacity: usize) -> Result<Self, ProtoError> {
+    /// Subscribes to `key_expr` (wildcards allowed) with a queue of `capacity` messages (≥ 1);
+    /// a full queue blocks Zenoh's receive callback, so nothing is dropped. For experience and ΔQ.
+    ///
+    /// The consumer must keep draining: while this queue is full, nothing else arriving on the
+    /// same link (other keys, query replies) is read either.
+    pub async fn subscribe(
+        session: &Session,
+        key_expr: &str,
+        capacity: usize,
+    ) -> Result<Self, ProtoError> {
+        Self::declare(session, key_expr, capacity, WhenFull::Block).await
+    }
+
+    /// Like [`MessageQueue::subscribe`], but a full queue drops its oldest message (counted by
+    /// [`MessageQueue::superseded`]) instead of blocking. For weights, where only the newest
+    /// matters: an actor busy putting experience never stalls the learner's weights stream,
+    /// which would otherwise be a back-pressure cycle.
+    pub async fn subscribe_latest(
+        session: &Session,
+        key_expr: &str,
+        capacity: usize,
+    ) -> Result<Self, ProtoError> {
+        Self::declare(session, key_expr, capacity, WhenFull::DropOldest).await
+    }
+
+    async fn declare(
+        session: &Session,
+        key_expr: &str,
+        capacity: usize,
+        when_full: WhenFull,
+    ) -> Result<Self, ProtoError> {
         if capacity == 0 {
             return Err(ProtoError::Invalid {
                 field: "capacity".into(),
@@ -169,10 +225,14 @@ impl<M: Message + Send + 'static> MessageQueue<M> {
         }
         let (tx, rx) = flume::bounded(capacity);
         let stats = Arc::new(QueueStats::default());
-        let cb_stats = stats.clone();
+        let sink = Sink {
+            tx,
+            oldest: matches!(when_full, WhenFull::DropOldest).then(|| rx.clone()),
+            stats: stats.clone(),
+        };
         let subscriber = session
             .declare_subscriber(parse_key(key_expr)?)
-            .callback(move |sample: Sample| deliver(&tx, &cb_stats, sample))
+            .callback(move |sample: Sample| sink.deliver(sample))
             .await
             .map_err(|e| ProtoError::zenoh(format!("declare subscriber on {key_expr}"), e))?;
         Ok(MessageQueue {
@@ -184,19 +244,53 @@ impl<M: Message + Send + 'static> MessageQueue<M> {
     }
 }
 
-fn deliver<M: Message>(tx: &flume::Sender<Received<M>>, stats: &QueueStats, sample: Sample) {
-    let key = sample.key_expr().as_str().to_owned();
-    if sample.kind() == SampleKind::Delete {
-        stats.reject(&key, &ProtoError::Invalid { field: "sample".into(), detail: "delete, not a put".into() });
-        return;
-    }
-    match decode_from::<M>(&key, &sample.payload().to_bytes()) {
-        Ok(msg) => {
-            stats.accepted.fetch_add(1, Ordering::Relaxed);
-            // Blocks while the queue is full; errors only when the queue was dropped.
-            let _ = tx.send(Received { key, msg });
+/// The callback's end of a [`MessageQueue`].
+struct Sink<M> {
+    tx: flume::Sender<Received<M>>,
+    /// Set for drop-oldest queues: lets the callback make room.
+    oldest: Option<flume::Receiver<Received<M>>>,
+    stats: Arc<QueueStats>,
+}
+
+impl<M: Message> Sink<M> {
+    fn deliver(&self, sample: Sample) {
+        let key = sample.key_expr().as_str().to_owned();
+        if sample.kind() == SampleKind::Delete {
+            let err = ProtoError::Invalid {
+                field: "sample".into(),
+                detail: "delete, not a put".into(),
+            };
+            self.stats.reject(&key, &err);
+            return;
         }
-        Err(err) => stats.reject(&key, &err),
+        match decode_from::<M>(&key, &sample.payload().to_bytes()) {
+            Ok(msg) => {
+                self.stats.accepted.fetch_add(1, Ordering::Relaxed);
+                self.push(Received { key, msg });
+            }
+            Err(err) => self.stats.reject(&key, &err),
+        }
+    }
+
+    fn push(&self, item: Received<M>) {
+        let Some(oldest) = &self.oldest else {
+            // Blocks while the queue is full; errors only when the queue was dropped.
+            let _ = self.tx.send(item);
+            return;
+        };
+        let mut item = item;
+        loop {
+            match self.tx.try_send(item) {
+                Ok(()) => return,
+                Err(flume::TrySendError::Full(back)) => {
+                    item = back;
+                    if oldest.try_recv().is_ok() {
+                        self.stats.superseded.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                Err(flume::TrySendError::Disconnected(_)) => return,
+            }
+        }
     }
 }
 
@@ -234,16 +328,29 @@ impl<M> MessageQueue<M> {
         self.stats.accepted.load(Ordering::Relaxed)
     }
 
+    /// Messages a drop-oldest queue discarded because a newer one arrived while it was full.
+    pub fn superseded(&self) -> u64 {
+        self.stats.superseded.load(Ordering::Relaxed)
+    }
+
     /// Messages refused so far, by [`ProtoError::reason`].
     pub fn rejected(&self) -> BTreeMap<String, u64> {
-        self.stats.rejected.lock().unwrap_or_else(PoisonError::into_inner).clone()
+        self.stats
+            .rejected
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
     }
 }
 
 /// Asks the queryable(s) on `key` for their latest message. `Ok(None)`: nobody answered within
 /// `timeout` (or none has anything yet). With several answers the first valid one wins; if all
 /// answers were invalid, the last error is returned.
-pub async fn fetch_latest<M: Message>(session: &Session, key: &str, timeout: Duration) -> Result<Option<M>, ProtoError> {
+pub async fn fetch_latest<M: Message>(
+    session: &Session,
+    key: &str,
+    timeout: Duration,
+) -> Result<Option<M>, ProtoError> {
     let replies = session
         .get(parse_key(key)?)
         .timeout(timeout)
@@ -252,13 +359,18 @@ pub async fn fetch_latest<M: Message>(session: &Session, key: &str, timeout: Dur
     let mut last_err = None;
     while let Ok(reply) = replies.recv_async().await {
         match reply.result() {
-            Ok(sample) => match decode_from::<M>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
-                Ok(m) => return Ok(Some(m)),
-                Err(e) => last_err = Some(e),
-            },
+            Ok(sample) => {
+                match decode_from::<M>(sample.key_expr().as_str(), &sample.payload().to_bytes()) {
+                    Ok(m) => return Ok(Some(m)),
+                    Err(e) => last_err = Some(e),
+                }
+            }
             Err(e) => {
                 let detail = String::from_utf8_lossy(&e.payload().to_bytes()).into_owned();
-                last_err = Some(ProtoError::Zenoh { operation: format!("get {key}"), detail });
+                last_err = Some(ProtoError::Zenoh {
+                    operation: format!("get {key}"),
+                    detail,
+                });
             }
         }
     }
@@ -267,13 +379,20 @@ pub async fn fetch_latest<M: Message>(session: &Session, key: &str, timeout: Dur
 
 /// Declares a queryable on `key` that answers every query with the bytes in `latest` (no answer
 /// while it is `None`). Keep the returned value alive for as long as it should answer.
-pub async fn serve_latest(session: &Session, key: &str, latest: LatestBytes) -> Result<Queryable<()>, ProtoError> {
+pub async fn serve_latest(
+    session: &Session,
+    key: &str,
+    latest: LatestBytes,
+) -> Result<Queryable<()>, ProtoError> {
     let reply_key = parse_key(key)?;
     let cb_key = reply_key.clone();
     session
         .declare_queryable(reply_key)
         .callback(move |query| {
-            let bytes = latest.lock().unwrap_or_else(PoisonError::into_inner).clone();
+            let bytes = latest
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .clone();
             if let Some(bytes) = bytes
                 && let Err(e) = query.reply(cb_key.clone(), bytes).wait()
             {
@@ -286,8 +405,14 @@ pub async fn serve_latest(session: &Session, key: &str, latest: LatestBytes) -> 
 
 /// Declares the actor's liveliness token `atoc/<run>/alive/<actor>`; it vanishes when dropped or
 /// when the process dies.
-pub async fn declare_alive(session: &Session, run: &str, actor: &str) -> Result<LivelinessToken, ProtoError> {
-    let key = keys::checked(&[("run", run), ("actor", actor)], || keys::alive(run, actor))?;
+pub async fn declare_alive(
+    session: &Session,
+    run: &str,
+    actor: &str,
+) -> Result<LivelinessToken, ProtoError> {
+    let key = keys::checked(&[("run", run), ("actor", actor)], || {
+        keys::alive(run, actor)
+    })?;
     session
         .liveliness()
         .declare_token(parse_key(&key)?)
@@ -296,7 +421,11 @@ pub async fn declare_alive(session: &Session, run: &str, actor: &str) -> Result<
 }
 
 /// The actors of `run` whose liveliness tokens are visible now, sorted.
-pub async fn alive_actors(session: &Session, run: &str, timeout: Duration) -> Result<Vec<String>, ProtoError> {
+pub async fn alive_actors(
+    session: &Session,
+    run: &str,
+    timeout: Duration,
+) -> Result<Vec<String>, ProtoError> {
     let key = keys::alive_all(run);
     let replies = session
         .liveliness()

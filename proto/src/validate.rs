@@ -75,9 +75,9 @@ pub(crate) fn check_len(
 /// Every value finite. The scan is a branch-free OR over the exponent bits (vectorises); the index
 /// of the first bad value is only looked for once we know there is one.
 pub(crate) fn check_finite(field: impl Fn() -> String, data: &[f32]) -> Result<(), ProtoError> {
-    let any_bad = data
-        .iter()
-        .fold(false, |bad, x| bad | (x.to_bits() & 0x7f80_0000 == 0x7f80_0000));
+    let any_bad = data.iter().fold(false, |bad, x| {
+        bad | (x.to_bits() & 0x7f80_0000 == 0x7f80_0000)
+    });
     if !any_bad {
         return Ok(());
     }

@@ -7,7 +7,9 @@ use crate::codec::Message;
 use crate::error::ProtoError;
 use crate::keys::last_segment_is;
 use crate::limits::{MAX_MESSAGE_BYTES, MAX_RANK, MAX_TENSOR_BYTES, MAX_TENSORS};
-use crate::validate::{check_finite, check_len, check_range, check_schema, validate_label, validate_name};
+use crate::validate::{
+    check_finite, check_len, check_range, check_schema, validate_label, validate_name,
+};
 
 /// One parameter tensor, row-major. On the wire `{name, shape, data: bin of LE f32}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,7 +36,12 @@ pub struct Weights {
 
 impl Weights {
     /// Builds a message at the current schema with its checksum filled in.
-    pub fn new(version: u64, method: impl Into<String>, team: impl Into<String>, tensors: Vec<NamedTensor>) -> Self {
+    pub fn new(
+        version: u64,
+        method: impl Into<String>,
+        team: impl Into<String>,
+        tensors: Vec<NamedTensor>,
+    ) -> Self {
         let checksum = Self::compute_checksum(&tensors);
         Weights {
             schema: crate::SCHEMA,
@@ -115,15 +122,29 @@ impl Message for Weights {
     }
 
     fn size_hint(&self) -> usize {
-        256 + self.tensors.iter().map(|t| 64 + t.name.len() + t.data.len() * 4).sum::<usize>()
+        256 + self
+            .tensors
+            .iter()
+            .map(|t| 64 + t.name.len() + t.data.len() * 4)
+            .sum::<usize>()
     }
 }
 
 fn validate_tensor(i: usize, t: &NamedTensor) -> Result<(), ProtoError> {
     validate_label("tensor", &t.name)?;
-    check_len(|| format!("tensors[{i}].shape.len"), t.shape.len(), 1, MAX_RANK)?;
+    check_len(
+        || format!("tensors[{i}].shape.len"),
+        t.shape.len(),
+        1,
+        MAX_RANK,
+    )?;
     for (d, &dim) in t.shape.iter().enumerate() {
-        check_range(|| format!("tensors[{i}].shape[{d}]"), dim.into(), 1, u32::MAX.into())?;
+        check_range(
+            || format!("tensors[{i}].shape[{d}]"),
+            dim.into(),
+            1,
+            u32::MAX.into(),
+        )?;
     }
     let bytes = t.data.len() as u64 * 4;
     if bytes > MAX_TENSOR_BYTES as u64 {
@@ -133,7 +154,10 @@ fn validate_tensor(i: usize, t: &NamedTensor) -> Result<(), ProtoError> {
             limit: MAX_TENSOR_BYTES as u64,
         });
     }
-    let expected = t.shape.iter().try_fold(1u64, |acc, &d| acc.checked_mul(d.into()));
+    let expected = t
+        .shape
+        .iter()
+        .try_fold(1u64, |acc, &d| acc.checked_mul(d.into()));
     if expected != Some(t.data.len() as u64) {
         return Err(ProtoError::Shape {
             field: format!("tensors[{i}] ({}).data", t.name),

@@ -9,8 +9,9 @@ use std::time::Duration;
 
 use atoc_proto::zenoh::Session;
 use atoc_proto::{
-    ExperienceBatch, LatestBytes, MessageQueue, SessionOptions, Weights, alive_actors, declare_alive, fetch_latest,
-    keys, open_session, put_and_store, put_message, reliable_publisher, serve_latest, wait_for_subscribers,
+    ExperienceBatch, LatestBytes, MessageQueue, SessionOptions, Weights, alive_actors,
+    declare_alive, fetch_latest, keys, open_session, put_and_store, put_message,
+    reliable_publisher, serve_latest, wait_for_subscribers,
 };
 use common::*;
 use tokio::time::timeout;
@@ -21,16 +22,26 @@ const PATIENCE: Duration = Duration::from_secs(20);
 
 /// A port nobody listens on right now: bind :0, read it, release it.
 fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A listening "learner" session and `n` "actor" sessions connected to it.
 async fn sessions(n: usize) -> (Session, Vec<Session>) {
     let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let learner = open_session(&SessionOptions::peer_listen(&endpoint)).await.unwrap();
+    let learner = open_session(&SessionOptions::peer_listen(&endpoint))
+        .await
+        .unwrap();
     let mut actors = Vec::new();
     for _ in 0..n {
-        actors.push(open_session(&SessionOptions::peer_connect(&endpoint)).await.unwrap());
+        actors.push(
+            open_session(&SessionOptions::peer_connect(&endpoint))
+                .await
+                .unwrap(),
+        );
     }
     (learner, actors)
 }
@@ -39,16 +50,22 @@ async fn sessions(n: usize) -> (Session, Vec<Session>) {
 async fn thousand_batches_from_two_publishers_arrive_in_order() {
     let (learner, actors) = sessions(2).await;
     // A small queue makes the consumer the bottleneck: back-pressure must block, never drop.
-    let queue = MessageQueue::<ExperienceBatch>::subscribe(&learner, &keys::experience_all(RUN), 8).await.unwrap();
+    let queue = MessageQueue::<ExperienceBatch>::subscribe(&learner, &keys::experience_all(RUN), 8)
+        .await
+        .unwrap();
     let per_actor = 500u64;
     let mut senders = Vec::new();
     for (i, session) in actors.iter().enumerate() {
         let actor = format!("a{i}");
-        let publisher = reliable_publisher(session, &keys::experience(RUN, TEAM, &actor)).await.unwrap();
+        let publisher = reliable_publisher(session, &keys::experience(RUN, TEAM, &actor))
+            .await
+            .unwrap();
         wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
         senders.push(tokio::spawn(async move {
             for seq in 0..per_actor {
-                put_message(&publisher, &experience(&actor, seq, 5, 4, 2, 2)).await.unwrap();
+                put_message(&publisher, &experience(&actor, seq, 5, 4, 2, 2))
+                    .await
+                    .unwrap();
             }
         }));
     }
@@ -58,7 +75,10 @@ async fn thousand_batches_from_two_publishers_arrive_in_order() {
         if next_seq.values().sum::<u64>() < 20 {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
-        let got = timeout(PATIENCE, queue.recv()).await.expect("a batch went missing").unwrap();
+        let got = timeout(PATIENCE, queue.recv())
+            .await
+            .expect("a batch went missing")
+            .unwrap();
         let expected = next_seq.entry(got.msg.actor.clone()).or_insert(0);
         assert_eq!(got.msg.seq, *expected, "seq gap from {}", got.msg.actor);
         assert_eq!(got.key, keys::experience(RUN, TEAM, &got.msg.actor));
@@ -68,7 +88,10 @@ async fn thousand_batches_from_two_publishers_arrive_in_order() {
     for s in senders {
         s.await.unwrap();
     }
-    assert_eq!(next_seq, BTreeMap::from([("a0".into(), per_actor), ("a1".into(), per_actor)]));
+    assert_eq!(
+        next_seq,
+        BTreeMap::from([("a0".into(), per_actor), ("a1".into(), per_actor)])
+    );
     assert!(queue.rejected().is_empty(), "{:?}", queue.rejected());
     assert_eq!(queue.accepted(), 2 * per_actor);
 }
@@ -77,7 +100,9 @@ async fn thousand_batches_from_two_publishers_arrive_in_order() {
 async fn four_mib_weights_arrive_bit_identical() {
     let (learner, actors) = sessions(1).await;
     let key = keys::weights(RUN, TEAM);
-    let queue = MessageQueue::<Weights>::subscribe(&actors[0], &keys::weights_all(RUN), 2).await.unwrap();
+    let queue = MessageQueue::<Weights>::subscribe(&actors[0], &keys::weights_all(RUN), 2)
+        .await
+        .unwrap();
     let publisher = reliable_publisher(&learner, &key).await.unwrap();
     wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
     let mut sent = weights(5, 1 << 20);
@@ -92,28 +117,48 @@ async fn four_mib_weights_arrive_bit_identical() {
     for (a, b) in got.tensors.iter().zip(&sent.tensors) {
         assert_eq!(a.name, b.name);
         assert_eq!(a.shape, b.shape);
-        assert!(a.data.iter().map(|x| x.to_bits()).eq(b.data.iter().map(|x| x.to_bits())));
+        assert!(
+            a.data
+                .iter()
+                .map(|x| x.to_bits())
+                .eq(b.data.iter().map(|x| x.to_bits()))
+        );
     }
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn garbage_is_counted_and_later_messages_still_arrive() {
     let (learner, actors) = sessions(1).await;
-    let queue = MessageQueue::<ExperienceBatch>::subscribe(&learner, &keys::experience_all(RUN), 16).await.unwrap();
+    let queue =
+        MessageQueue::<ExperienceBatch>::subscribe(&learner, &keys::experience_all(RUN), 16)
+            .await
+            .unwrap();
     let key = keys::experience(RUN, TEAM, "a0");
     let publisher = reliable_publisher(&actors[0], &key).await.unwrap();
     wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
-    publisher.put(b"\xde\xad\xbe\xef garbage".to_vec()).await.unwrap();
-    publisher.put(atoc_proto::encode(&experience("a1", 0, 3, 2, 2, 1))).await.unwrap(); // wrong actor for key
+    publisher
+        .put(b"\xde\xad\xbe\xef garbage".to_vec())
+        .await
+        .unwrap();
+    publisher
+        .put(atoc_proto::encode(&experience("a1", 0, 3, 2, 2, 1)))
+        .await
+        .unwrap(); // wrong actor for key
     let mut nan = experience("a0", 0, 3, 2, 2, 1);
     nan.steps[0].obs.data[0] = f32::NAN;
     publisher.put(atoc_proto::encode(&nan)).await.unwrap();
-    put_message(&publisher, &experience("a0", 1, 3, 2, 2, 1)).await.unwrap();
+    put_message(&publisher, &experience("a0", 1, 3, 2, 2, 1))
+        .await
+        .unwrap();
     let got = timeout(PATIENCE, queue.recv()).await.unwrap().unwrap();
     assert_eq!(got.msg.seq, 1);
     assert_eq!(
         queue.rejected(),
-        BTreeMap::from([("key".into(), 1), ("malformed".into(), 1), ("non_finite".into(), 1)])
+        BTreeMap::from([
+            ("key".into(), 1),
+            ("malformed".into(), 1),
+            ("non_finite".into(), 1)
+        ])
     );
     assert!(queue.try_recv().is_none());
 }
@@ -126,14 +171,23 @@ async fn latest_weights_are_fetched_with_get() {
     let _queryable = serve_latest(&learner, &key, latest.clone()).await.unwrap();
     let publisher = reliable_publisher(&learner, &key).await.unwrap();
     // Nothing stored yet: the queryable stays silent and the actor gets None.
-    assert_eq!(fetch_latest::<Weights>(&actors[0], &key, Duration::from_millis(300)).await.unwrap(), None);
+    assert_eq!(
+        fetch_latest::<Weights>(&actors[0], &key, Duration::from_millis(300))
+            .await
+            .unwrap(),
+        None
+    );
     for version in 1..=3 {
-        put_and_store(&publisher, &latest, &weights(version, 1000)).await.unwrap();
+        put_and_store(&publisher, &latest, &weights(version, 1000))
+            .await
+            .unwrap();
     }
     // Until the queryable's declaration reaches the actor, a get finds nobody and ends at once.
     let mut fetched = None;
     for _ in 0..100 {
-        fetched = fetch_latest::<Weights>(&actors[0], &key, Duration::from_millis(500)).await.unwrap();
+        fetched = fetch_latest::<Weights>(&actors[0], &key, Duration::from_millis(500))
+            .await
+            .unwrap();
         if fetched.is_some() {
             break;
         }
@@ -151,7 +205,9 @@ async fn liveliness_tokens_list_the_actors() {
         let learner = learner.clone();
         async move {
             for _ in 0..100 {
-                let alive = alive_actors(&learner, RUN, Duration::from_millis(300)).await.unwrap();
+                let alive = alive_actors(&learner, RUN, Duration::from_millis(300))
+                    .await
+                    .unwrap();
                 if alive == want {
                     return;
                 }
@@ -171,4 +227,71 @@ async fn client_mode_without_router_fails_clearly() {
     let err = open_session(&opts).await.unwrap_err();
     assert_eq!(err.reason(), "zenoh");
     assert!(err.to_string().contains("Client"), "{err}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn consumer_stalled_past_five_seconds_loses_nothing() {
+    // Zenoh's default would close the link after a blocking put waited 5 s; ours waits.
+    let (learner, actors) = sessions(1).await;
+    let queue = MessageQueue::<Weights>::subscribe(&learner, &keys::weights_all(RUN), 1)
+        .await
+        .unwrap();
+    let publisher = reliable_publisher(&actors[0], &keys::weights(RUN, TEAM))
+        .await
+        .unwrap();
+    wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
+    let total = 64u64; // 64 × 2 MiB: more than the queue, Zenoh's buffers and TCP's hold
+    let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let sent_by_sender = sent.clone();
+    let sender = tokio::spawn(async move {
+        for version in 1..=total {
+            put_message(&publisher, &weights(version, 1 << 19))
+                .await
+                .unwrap();
+            sent_by_sender.store(version, std::sync::atomic::Ordering::SeqCst);
+        }
+    });
+    tokio::time::sleep(Duration::from_secs(6)).await;
+    let sent_during_stall = sent.load(std::sync::atomic::Ordering::SeqCst);
+    eprintln!("sent during the stall: {sent_during_stall} of {total}");
+    assert!(
+        sent_during_stall < total,
+        "the sender should be held back by the stalled consumer"
+    );
+    for version in 1..=total {
+        let got = timeout(PATIENCE, queue.recv())
+            .await
+            .expect("lost after the stall")
+            .unwrap();
+        assert_eq!(got.msg.version, version);
+    }
+    sender.await.unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn latest_queue_keeps_the_newest_and_never_blocks() {
+    let (learner, actors) = sessions(1).await;
+    let queue = MessageQueue::<Weights>::subscribe_latest(&actors[0], &keys::weights_all(RUN), 2)
+        .await
+        .unwrap();
+    let publisher = reliable_publisher(&learner, &keys::weights(RUN, TEAM))
+        .await
+        .unwrap();
+    wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
+    for version in 1..=20 {
+        put_message(&publisher, &weights(version, 1000))
+            .await
+            .unwrap();
+    }
+    // Wait until the last one has been delivered, then only the newest two are left.
+    for _ in 0..200 {
+        if queue.accepted() == 20 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert_eq!(queue.accepted(), 20);
+    let versions: Vec<u64> = queue.drain(10).into_iter().map(|r| r.msg.version).collect();
+    assert_eq!(versions, vec![19, 20]);
+    assert_eq!(queue.superseded(), 18);
 }

@@ -4,13 +4,16 @@
 mod common;
 
 use atoc_proto::{
-    ActorCounts, ActorStatus, DeltaQBatch, ExperienceBatch, F32Array, Group, LearnerStatus, Message, NamedTensor,
-    SCHEMA, Step, Weights, decode, encode,
+    ActorCounts, ActorStatus, DeltaQBatch, ExperienceBatch, F32Array, Group, LearnerStatus,
+    Message, NamedTensor, SCHEMA, Step, Weights, decode, encode,
 };
 use proptest::prelude::*;
 
 fn floats(n: usize) -> impl Strategy<Value = Vec<f32>> {
-    prop::collection::vec(prop::num::f32::NORMAL | prop::num::f32::ZERO | prop::num::f32::SUBNORMAL, n)
+    prop::collection::vec(
+        prop::num::f32::NORMAL | prop::num::f32::ZERO | prop::num::f32::SUBNORMAL,
+        n,
+    )
 }
 
 fn name() -> impl Strategy<Value = String> {
@@ -20,43 +23,78 @@ fn name() -> impl Strategy<Value = String> {
 /// Valid groups for `n` agents: distinct initiators, each group initiator-first with distinct members.
 fn groups(n: u32) -> impl Strategy<Value = Vec<Group>> {
     let n = n as usize;
-    prop::sample::subsequence((0..n as u32).collect::<Vec<_>>(), 0..=n.min(6))
-        .prop_flat_map(move |initiators| {
+    prop::sample::subsequence((0..n as u32).collect::<Vec<_>>(), 0..=n.min(6)).prop_flat_map(
+        move |initiators| {
             let per_group: Vec<_> = initiators
                 .into_iter()
                 .map(|init| {
                     let others: Vec<u32> = (0..n as u32).filter(|&a| a != init).collect();
                     let k = others.len().min(4);
-                    prop::sample::subsequence(others, 0..=k).prop_shuffle().prop_map(move |rest| {
-                        let mut members = vec![init];
-                        members.extend(rest);
-                        Group { initiator: init, members }
-                    })
+                    prop::sample::subsequence(others, 0..=k)
+                        .prop_shuffle()
+                        .prop_map(move |rest| {
+                            let mut members = vec![init];
+                            members.extend(rest);
+                            Group {
+                                initiator: init,
+                                members,
+                            }
+                        })
                 })
                 .collect();
             per_group
-        })
+        },
+    )
 }
 
 fn step(n: u32, od: u32, ad: u32) -> impl Strategy<Value = Step> {
     let (nu, odu, adu) = (n as usize, od as usize, ad as usize);
-    (floats(nu * odu), floats(nu * adu), floats(nu), floats(nu * odu), any::<bool>(), any::<bool>(), groups(n))
-        .prop_map(move |(obs, actions, rewards, next_obs, terminal, truncated, groups)| Step {
-            obs: F32Array { shape: vec![n, od], data: obs },
-            actions: F32Array { shape: vec![n, ad], data: actions },
-            rewards: F32Array { shape: vec![n], data: rewards },
-            next_obs: F32Array { shape: vec![n, od], data: next_obs },
-            terminal,
-            truncated,
-            groups,
-        })
+    (
+        floats(nu * odu),
+        floats(nu * adu),
+        floats(nu),
+        floats(nu * odu),
+        any::<bool>(),
+        any::<bool>(),
+        groups(n),
+    )
+        .prop_map(
+            move |(obs, actions, rewards, next_obs, terminal, truncated, groups)| Step {
+                obs: F32Array {
+                    shape: vec![n, od],
+                    data: obs,
+                },
+                actions: F32Array {
+                    shape: vec![n, ad],
+                    data: actions,
+                },
+                rewards: F32Array {
+                    shape: vec![n],
+                    data: rewards,
+                },
+                next_obs: F32Array {
+                    shape: vec![n, od],
+                    data: next_obs,
+                },
+                terminal,
+                truncated,
+                groups,
+            },
+        )
 }
 
 fn experience() -> impl Strategy<Value = ExperienceBatch> {
-    (1u32..12, 1u32..8, 1u32..4, 1usize..4)
-        .prop_flat_map(|(n, od, ad, k)| {
-            (name(), any::<u64>(), any::<u32>(), any::<u64>(), any::<u64>(), prop::collection::vec(step(n, od, ad), k))
-                .prop_map(move |(actor, seq, env, episode, policy_version, steps)| ExperienceBatch {
+    (1u32..12, 1u32..8, 1u32..4, 1usize..4).prop_flat_map(|(n, od, ad, k)| {
+        (
+            name(),
+            any::<u64>(),
+            any::<u32>(),
+            any::<u64>(),
+            any::<u64>(),
+            prop::collection::vec(step(n, od, ad), k),
+        )
+            .prop_map(move |(actor, seq, env, episode, policy_version, steps)| {
+                ExperienceBatch {
                     schema: SCHEMA,
                     actor,
                     seq,
@@ -67,23 +105,37 @@ fn experience() -> impl Strategy<Value = ExperienceBatch> {
                     obs_dim: od,
                     act_dim: ad,
                     steps,
-                })
-        })
+                }
+            })
+    })
 }
 
 fn delta_q() -> impl Strategy<Value = DeltaQBatch> {
     (0u32..10, 1u32..16).prop_flat_map(|(k, d)| {
-        (name(), any::<u64>(), any::<u64>(), floats((k * d) as usize), floats(k as usize)).prop_map(
-            move |(actor, episode, policy_version, thoughts, dq)| DeltaQBatch {
-                schema: SCHEMA,
-                actor,
-                episode,
-                policy_version,
-                thought_dim: d,
-                thoughts: F32Array { shape: vec![k, d], data: thoughts },
-                delta_q: F32Array { shape: vec![k], data: dq },
-            },
+        (
+            name(),
+            any::<u64>(),
+            any::<u64>(),
+            floats((k * d) as usize),
+            floats(k as usize),
         )
+            .prop_map(
+                move |(actor, episode, policy_version, thoughts, dq)| DeltaQBatch {
+                    schema: SCHEMA,
+                    actor,
+                    episode,
+                    policy_version,
+                    thought_dim: d,
+                    thoughts: F32Array {
+                        shape: vec![k, d],
+                        data: thoughts,
+                    },
+                    delta_q: F32Array {
+                        shape: vec![k],
+                        data: dq,
+                    },
+                },
+            )
     })
 }
 
@@ -99,11 +151,20 @@ fn tensor() -> impl Strategy<Value = NamedTensor> {
 }
 
 fn weights() -> impl Strategy<Value = Weights> {
-    (any::<u64>(), name(), name(), prop::collection::vec(tensor(), 1..5)).prop_map(|(v, method, team, tensors)| {
-        let mut seen = std::collections::HashSet::new();
-        let tensors = tensors.into_iter().filter(|t| seen.insert(t.name.clone())).collect();
-        Weights::new(v, method, team, tensors)
-    })
+    (
+        any::<u64>(),
+        name(),
+        name(),
+        prop::collection::vec(tensor(), 1..5),
+    )
+        .prop_map(|(v, method, team, tensors)| {
+            let mut seen = std::collections::HashSet::new();
+            let tensors = tensors
+                .into_iter()
+                .filter(|t| seen.insert(t.name.clone()))
+                .collect();
+            Weights::new(v, method, team, tensors)
+        })
 }
 
 fn finite() -> impl Strategy<Value = f64> {
@@ -111,22 +172,41 @@ fn finite() -> impl Strategy<Value = f64> {
 }
 
 fn actor_status() -> impl Strategy<Value = ActorStatus> {
-    (name(), any::<u64>(), any::<u64>(), finite(), prop::collection::btree_map("[a-z_.]{1,20}", finite(), 0..5), any::<u64>(), any::<bool>())
-        .prop_map(|(actor, steps, episodes, recent_return, metrics, version_in_use, waiting)| ActorStatus {
-            schema: SCHEMA,
-            actor,
-            steps,
-            episodes,
-            recent_return,
-            metrics,
-            version_in_use,
-            waiting,
-            finished: vec![],
-        })
+    (
+        name(),
+        any::<u64>(),
+        any::<u64>(),
+        finite(),
+        prop::collection::btree_map("[a-z_.]{1,20}", finite(), 0..5),
+        any::<u64>(),
+        any::<bool>(),
+    )
+        .prop_map(
+            |(actor, steps, episodes, recent_return, metrics, version_in_use, waiting)| {
+                ActorStatus {
+                    schema: SCHEMA,
+                    actor,
+                    steps,
+                    episodes,
+                    recent_return,
+                    metrics,
+                    version_in_use,
+                    waiting,
+                    finished: vec![],
+                }
+            },
+        )
 }
 
 fn learner_status() -> impl Strategy<Value = LearnerStatus> {
-    let counts = (any::<u64>(), any::<u64>(), any::<u64>()).prop_map(|(batches, steps, last_seq)| ActorCounts { batches, steps, last_seq });
+    let counts =
+        (any::<u64>(), any::<u64>(), any::<u64>()).prop_map(|(batches, steps, last_seq)| {
+            ActorCounts {
+                batches,
+                steps,
+                last_seq,
+            }
+        });
     (
         any::<[u64; 4]>(),
         prop::collection::btree_map(name(), counts, 0..4),
@@ -137,27 +217,39 @@ fn learner_status() -> impl Strategy<Value = LearnerStatus> {
         any::<[u64; 4]>(),
         any::<bool>(),
     )
-        .prop_map(|([version, updates, a, b], per_actor, updates_per_s, steps_per_s, rejected, allowed_steps, [env_steps, episodes, seq_gaps, attention_updates], warming_up)| LearnerStatus {
-            schema: SCHEMA,
-            version,
-            updates,
-            buffer_fill: a.min(b),
-            buffer_capacity: a.max(b),
-            per_actor,
-            updates_per_s,
-            steps_per_s,
-            rejected,
-            allowed_steps,
-            env_steps,
-            episodes,
-            warming_up,
-            seq_gaps,
-            attention_updates,
-        })
+        .prop_map(
+            |(
+                [version, updates, a, b],
+                per_actor,
+                updates_per_s,
+                steps_per_s,
+                rejected,
+                allowed_steps,
+                [env_steps, episodes, seq_gaps, attention_updates],
+                warming_up,
+            )| LearnerStatus {
+                schema: SCHEMA,
+                version,
+                updates,
+                buffer_fill: a.min(b),
+                buffer_capacity: a.max(b),
+                per_actor,
+                updates_per_s,
+                steps_per_s,
+                rejected,
+                allowed_steps,
+                env_steps,
+                episodes,
+                warming_up,
+                seq_gaps,
+                attention_updates,
+            },
+        )
 }
 
 fn round_trips<M: Message + PartialEq + std::fmt::Debug>(m: &M) -> Result<(), TestCaseError> {
-    m.validate().map_err(|e| TestCaseError::fail(format!("generated message invalid: {e}")))?;
+    m.validate()
+        .map_err(|e| TestCaseError::fail(format!("generated message invalid: {e}")))?;
     let bytes = encode(m);
     let back: M = decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
     prop_assert_eq!(&back, m);
@@ -263,7 +355,11 @@ proptest! {
 #[test]
 fn msgpack_prefixes_of_huge_lengths_fail_fast() {
     // array32 / map32 / bin32 headers claiming 4 GiB with nothing behind them must not allocate it.
-    for head in [&[0xddu8, 0xff, 0xff, 0xff, 0xff][..], &[0xdf, 0xff, 0xff, 0xff, 0xff], &[0xc6, 0xff, 0xff, 0xff, 0xff]] {
+    for head in [
+        &[0xddu8, 0xff, 0xff, 0xff, 0xff][..],
+        &[0xdf, 0xff, 0xff, 0xff, 0xff],
+        &[0xc6, 0xff, 0xff, 0xff, 0xff],
+    ] {
         decode_all(head).unwrap();
         assert!(decode::<ExperienceBatch>(head).is_err());
     }
@@ -271,5 +367,8 @@ fn msgpack_prefixes_of_huge_lengths_fail_fast() {
     let mut deep = vec![0x81, 0xa1, b'x'];
     deep.extend(std::iter::repeat_n(0x91u8, 100_000));
     deep.push(0xc0);
-    assert_eq!(decode::<ActorStatus>(&deep).unwrap_err().reason(), "malformed");
+    assert_eq!(
+        decode::<ActorStatus>(&deep).unwrap_err().reason(),
+        "malformed"
+    );
 }

@@ -3,8 +3,8 @@
 mod common;
 
 use atoc_proto::{
-    DeltaQBatch, ExperienceBatch, Group, Message, ProtoError, SCHEMA, Weights, decode, decode_from, encode,
-    encode_checked, keys, limits, validate_label, validate_name,
+    DeltaQBatch, ExperienceBatch, Group, Message, ProtoError, SCHEMA, Weights, decode, decode_from,
+    encode, encode_checked, keys, limits, validate_label, validate_name,
 };
 use common::*;
 
@@ -12,7 +12,12 @@ fn refuse<M: Message + std::fmt::Debug>(m: &M) -> ProtoError {
     let bytes = encode(m);
     let err = decode::<M>(&bytes).expect_err("message should be refused");
     // Compared as text: a NonFinite error holds a NaN, which is never == itself.
-    assert_eq!(encode_checked(m).expect_err("sender should refuse too").to_string(), err.to_string());
+    assert_eq!(
+        encode_checked(m)
+            .expect_err("sender should refuse too")
+            .to_string(),
+        err.to_string()
+    );
     err
 }
 
@@ -31,9 +36,19 @@ fn other_schema_names_both_versions() {
     let mut m = experience("a0", 0, 3, 2, 2, 1);
     m.schema = 2;
     let err = refuse(&m);
-    assert_eq!(err, ProtoError::Schema { message: "ExperienceBatch", found: 2, expected: SCHEMA });
+    assert_eq!(
+        err,
+        ProtoError::Schema {
+            message: "ExperienceBatch",
+            found: 2,
+            expected: SCHEMA
+        }
+    );
     let text = err.to_string();
-    assert!(text.contains("schema 2") && text.contains("schema 1"), "{text}");
+    assert!(
+        text.contains("schema 2") && text.contains("schema 1"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -41,7 +56,14 @@ fn other_schema_wins_over_missing_fields() {
     // A future schema whose fields we do not know: report the version, not a missing field.
     let bytes = rmp_map(&[("schema", 7u16)]);
     let err = decode::<Weights>(&bytes).unwrap_err();
-    assert_eq!(err, ProtoError::Schema { message: "Weights", found: 7, expected: SCHEMA });
+    assert_eq!(
+        err,
+        ProtoError::Schema {
+            message: "Weights",
+            found: 7,
+            expected: SCHEMA
+        }
+    );
 }
 
 fn rmp_map(entries: &[(&str, u16)]) -> Vec<u8> {
@@ -54,7 +76,11 @@ fn obs_shape_must_match_header() {
     let mut m = experience("a0", 0, 3, 4, 2, 2);
     m.steps[1].obs = atoc_proto::F32Array::new(vec![3, 5], vec![0.0; 15]).unwrap();
     match refuse(&m) {
-        ProtoError::Shape { field, found, expected } => {
+        ProtoError::Shape {
+            field,
+            found,
+            expected,
+        } => {
             assert_eq!(field, "steps[1].obs.shape");
             assert_eq!(found, vec![3, 5]);
             assert_eq!(expected, vec![3, 4]);
@@ -67,7 +93,9 @@ fn obs_shape_must_match_header() {
 fn data_length_must_match_shape() {
     let mut m = experience("a0", 0, 3, 4, 2, 1);
     m.steps[0].rewards.data.pop();
-    assert!(matches!(refuse(&m), ProtoError::Shape { field, .. } if field == "steps[0].rewards.data"));
+    assert!(
+        matches!(refuse(&m), ProtoError::Shape { field, .. } if field == "steps[0].rewards.data")
+    );
 }
 
 #[test]
@@ -83,7 +111,9 @@ fn nan_and_inf_are_refused_with_position() {
     }
     let mut d = delta_q("a0", 3, 2);
     d.delta_q.data[2] = f32::NEG_INFINITY;
-    assert!(matches!(refuse(&d), ProtoError::NonFinite { field, index: 2, .. } if field == "delta_q.data"));
+    assert!(
+        matches!(refuse(&d), ProtoError::NonFinite { field, index: 2, .. } if field == "delta_q.data")
+    );
 }
 
 fn with_groups(groups: Vec<Group>) -> ExperienceBatch {
@@ -94,13 +124,19 @@ fn with_groups(groups: Vec<Group>) -> ExperienceBatch {
 
 #[test]
 fn group_rules() {
-    let g = |initiator, members: &[u32]| Group { initiator, members: members.to_vec() };
+    let g = |initiator, members: &[u32]| Group {
+        initiator,
+        members: members.to_vec(),
+    };
     let cases = [
         (vec![g(1, &[0, 1])], "initiator must come first"),
         (vec![g(0, &[0, 4])], "members[1] = 4 is not < n_agents = 4"),
         (vec![g(4, &[4])], "initiator 4 is not < n_agents = 4"),
         (vec![g(0, &[0, 2, 2])], "agent 2 appears twice"),
-        (vec![g(0, &[0, 1]), g(0, &[0, 3])], "agent 0 already initiated"),
+        (
+            vec![g(0, &[0, 1]), g(0, &[0, 3])],
+            "agent 0 already initiated",
+        ),
     ];
     for (groups, needle) in cases {
         match refuse(&with_groups(groups.clone())) {
@@ -112,25 +148,35 @@ fn group_rules() {
         }
     }
     let empty = with_groups(vec![g(2, &[])]);
-    assert!(matches!(refuse(&empty), ProtoError::OutOfRange { field, value: 0, .. } if field.ends_with("members.len")));
+    assert!(
+        matches!(refuse(&empty), ProtoError::OutOfRange { field, value: 0, .. } if field.ends_with("members.len"))
+    );
     // Overlapping groups with distinct initiators are legal: agents can be in several groups.
-    with_groups(vec![g(0, &[0, 1, 2]), g(3, &[3, 1, 0])]).validate().unwrap();
+    with_groups(vec![g(0, &[0, 1, 2]), g(3, &[3, 1, 0])])
+        .validate()
+        .unwrap();
 }
 
 #[test]
 fn counts_outside_limits() {
     let mut m = experience("a0", 0, 3, 2, 2, 1);
     m.n_agents = limits::MAX_AGENTS + 1;
-    assert!(matches!(refuse(&m), ProtoError::OutOfRange { field, max, .. } if field == "n_agents" && max == 4096));
+    assert!(
+        matches!(refuse(&m), ProtoError::OutOfRange { field, max, .. } if field == "n_agents" && max == 4096)
+    );
     let mut m = experience("a0", 0, 3, 2, 2, 1);
     m.steps.clear();
     assert!(matches!(refuse(&m), ProtoError::OutOfRange { field, .. } if field == "steps.len"));
     let mut m = experience("a0", 0, 1, 1, 1, 1);
     m.steps = vec![m.steps[0].clone(); limits::MAX_STEPS_PER_BATCH + 1];
-    assert!(matches!(refuse(&m), ProtoError::OutOfRange { field, value: 1025, .. } if field == "steps.len"));
+    assert!(
+        matches!(refuse(&m), ProtoError::OutOfRange { field, value: 1025, .. } if field == "steps.len")
+    );
     let mut m = experience("a0", 0, 3, 2, 2, 1);
     m.obs_dim = 0;
-    assert!(matches!(refuse(&m), ProtoError::OutOfRange { field, min: 1, .. } if field == "obs_dim"));
+    assert!(
+        matches!(refuse(&m), ProtoError::OutOfRange { field, min: 1, .. } if field == "obs_dim")
+    );
 }
 
 #[test]
@@ -138,7 +184,10 @@ fn names_follow_the_charset() {
     validate_name("actor", "actor-0_A").unwrap();
     for bad in ["", "a/b", "a*", "a b", "é", &"x".repeat(65)] {
         let err = validate_name("actor", bad).unwrap_err();
-        assert!(matches!(&err, ProtoError::Name { kind, .. } if kind == "actor"), "{bad:?}");
+        assert!(
+            matches!(&err, ProtoError::Name { kind, .. } if kind == "actor"),
+            "{bad:?}"
+        );
         assert!(err.to_string().contains("[A-Za-z0-9_-]"), "{err}");
     }
     validate_label("tensor", "actor.mu1/weight:0").unwrap();
@@ -157,10 +206,14 @@ fn weights_rules() {
     let mut w = weights(1, 6);
     w.tensors[1].name = w.tensors[0].name.clone();
     w.checksum = Weights::compute_checksum(&w.tensors);
-    assert!(matches!(refuse(&w), ProtoError::Duplicate { value, .. } if value == "actor.mu1.weight"));
+    assert!(
+        matches!(refuse(&w), ProtoError::Duplicate { value, .. } if value == "actor.mu1.weight")
+    );
     let mut w = weights(1, 6);
     w.tensors[0].shape = vec![3, 3];
-    assert!(matches!(refuse(&w), ProtoError::Shape { field, .. } if field.starts_with("tensors[0]")));
+    assert!(
+        matches!(refuse(&w), ProtoError::Shape { field, .. } if field.starts_with("tensors[0]"))
+    );
     let mut w = weights(1, 6);
     w.tensors[0].data[1] = f32::INFINITY;
     w.checksum = Weights::compute_checksum(&w.tensors);
@@ -174,7 +227,11 @@ fn checksum_is_zlib_crc32_of_the_data_bytes() {
     // crc32("123456789") = 0xCBF43926 is the standard check value; as LE f32 bytes we can only
     // feed multiples of 4, so check the empty stream and a known 4-byte value instead.
     assert_eq!(Weights::compute_checksum(&[]), 0);
-    let t = atoc_proto::NamedTensor { name: "t".into(), shape: vec![1], data: vec![f32::from_le_bytes(*b"1234")] };
+    let t = atoc_proto::NamedTensor {
+        name: "t".into(),
+        shape: vec![1],
+        data: vec![f32::from_le_bytes(*b"1234")],
+    };
     // zlib.crc32(b"1234") == 0x9be3e0a3
     assert_eq!(Weights::compute_checksum(&[t]), 0x9be3_e0a3);
 }
@@ -200,7 +257,8 @@ fn message_must_match_its_key() {
     let m = experience("a0", 0, 3, 2, 2, 1);
     let bytes = encode(&m);
     decode_from::<ExperienceBatch>(&keys::experience("run", "agents", "a0"), &bytes).unwrap();
-    let err = decode_from::<ExperienceBatch>(&keys::experience("run", "agents", "a1"), &bytes).unwrap_err();
+    let err = decode_from::<ExperienceBatch>(&keys::experience("run", "agents", "a1"), &bytes)
+        .unwrap_err();
     assert_eq!(err.reason(), "key");
     let d = delta_q("a0", 1, 2);
     assert!(decode_from::<DeltaQBatch>(&keys::dq("run", "agents", "a9"), &encode(&d)).is_err());
@@ -223,7 +281,10 @@ fn f32_data_must_be_bin_of_whole_floats() {
     d.thoughts.data = vec![1.0];
     let mut bytes = encode(&d);
     let needle = [0xc4u8, 4, 0, 0, 0x80, 0x3f]; // bin8 len 4 = 1.0f32 LE
-    let at = bytes.windows(needle.len()).position(|w| w == needle).expect("thoughts bin present");
+    let at = bytes
+        .windows(needle.len())
+        .position(|w| w == needle)
+        .expect("thoughts bin present");
     bytes[at + 1] = 3;
     bytes.remove(at + 2);
     let err = decode::<DeltaQBatch>(&bytes).unwrap_err();
@@ -234,8 +295,16 @@ fn f32_data_must_be_bin_of_whole_floats() {
 fn stream_keys_parse_back() {
     let key = keys::experience("run-1", "prey", "actor_3");
     let k = keys::parse_stream_key(&key).unwrap();
-    assert_eq!((k.run, k.stream, k.team, k.actor), ("run-1", "exp", "prey", "actor_3"));
-    assert_eq!(keys::parse_stream_key(&keys::dq("r", "t", "a")).unwrap().stream, "dq");
+    assert_eq!(
+        (k.run, k.stream, k.team, k.actor),
+        ("run-1", "exp", "prey", "actor_3")
+    );
+    assert_eq!(
+        keys::parse_stream_key(&keys::dq("r", "t", "a"))
+            .unwrap()
+            .stream,
+        "dq"
+    );
     assert!(keys::parse_stream_key("atoc/r/weights/t").is_err());
     assert!(keys::parse_stream_key("atoc/r/exp/t/a/extra").is_err());
     assert_eq!(keys::experience_all("r"), "atoc/r/exp/**");

@@ -8,8 +8,8 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use atoc_proto::{
-    ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group, LearnerStatus, Message,
-    NamedTensor, SCHEMA, Step, Weights, decode, encode,
+    ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group,
+    LearnerStatus, Message, NamedTensor, SCHEMA, Step, Weights, decode, encode,
 };
 use serde_json::{Value, json};
 
@@ -37,7 +37,11 @@ fn vector<M: Message + PartialEq + std::fmt::Debug>(
         bytes: encode(m),
         value: floats_as_lists(serde_json::to_value(m).unwrap()),
         error,
-        check: |bytes| decode::<M>(bytes).map(|_| ()).map_err(|e| e.reason().to_owned()),
+        check: |bytes| {
+            decode::<M>(bytes)
+                .map(|_| ())
+                .map_err(|e| e.reason().to_owned())
+        },
     }
 }
 
@@ -48,7 +52,11 @@ fn floats_as_lists(v: Value) -> Value {
         Value::Object(map) => Value::Object(
             map.into_iter()
                 .map(|(k, v)| {
-                    let v = if k == "data" { bytes_to_floats(v) } else { floats_as_lists(v) };
+                    let v = if k == "data" {
+                        bytes_to_floats(v)
+                    } else {
+                        floats_as_lists(v)
+                    };
                     (k, v)
                 })
                 .collect(),
@@ -92,7 +100,16 @@ fn experience() -> ExperienceBatch {
                 next_obs: a(vec![3, 2], vec![0.1, 0.6, -0.4, 1.1, 1.6, -1.9]),
                 terminal: false,
                 truncated: false,
-                groups: vec![Group { initiator: 2, members: vec![2, 0, 1] }, Group { initiator: 0, members: vec![0, 2] }],
+                groups: vec![
+                    Group {
+                        initiator: 2,
+                        members: vec![2, 0, 1],
+                    },
+                    Group {
+                        initiator: 0,
+                        members: vec![0, 2],
+                    },
+                ],
             },
             Step {
                 obs: a(vec![3, 2], vec![0.1, 0.6, -0.4, 1.1, 1.6, -1.9]),
@@ -114,7 +131,8 @@ fn delta_q() -> DeltaQBatch {
         episode: 5,
         policy_version: 40,
         thought_dim: 4,
-        thoughts: F32Array::new(vec![2, 4], vec![0.0, 1.0, 2.0, 3.0, -1.0, -0.5, 0.5, 1.0]).unwrap(),
+        thoughts: F32Array::new(vec![2, 4], vec![0.0, 1.0, 2.0, 3.0, -1.0, -0.5, 0.5, 1.0])
+            .unwrap(),
         delta_q: F32Array::vector(vec![0.125, -0.25]),
     }
 }
@@ -125,8 +143,16 @@ fn weights() -> Weights {
         "atoc",
         "agents",
         vec![
-            NamedTensor { name: "actor.mu1.weight".into(), shape: vec![2, 3], data: vec![0.5, -0.5, 1.0, -1.0, 2.0, -2.0] },
-            NamedTensor { name: "actor.mu1.bias".into(), shape: vec![2], data: vec![0.0, 0.25] },
+            NamedTensor {
+                name: "actor.mu1.weight".into(),
+                shape: vec![2, 3],
+                data: vec![0.5, -0.5, 1.0, -1.0, 2.0, -2.0],
+            },
+            NamedTensor {
+                name: "actor.mu1.bias".into(),
+                shape: vec![2],
+                data: vec![0.0, 0.25],
+            },
         ],
     )
 }
@@ -138,7 +164,10 @@ fn actor_status() -> ActorStatus {
         steps: 1500,
         episodes: 30,
         recent_return: -12.5,
-        metrics: BTreeMap::from([("collisions".into(), 3.0), ("landmarks_occupied".into(), 0.5)]),
+        metrics: BTreeMap::from([
+            ("collisions".into(), 3.0),
+            ("landmarks_occupied".into(), 0.5),
+        ]),
         version_in_use: 40,
         waiting: false,
         finished: vec![EpisodeReport {
@@ -160,7 +189,14 @@ fn learner_status() -> LearnerStatus {
         updates: 2000,
         buffer_fill: 75_000,
         buffer_capacity: 1_000_000,
-        per_actor: BTreeMap::from([("actor-0".into(), ActorCounts { batches: 60, steps: 1500, last_seq: 59 })]),
+        per_actor: BTreeMap::from([(
+            "actor-0".into(),
+            ActorCounts {
+                batches: 60,
+                steps: 1500,
+                last_seq: 59,
+            },
+        )]),
         updates_per_s: 8.5,
         steps_per_s: 9.25,
         rejected: BTreeMap::from([("malformed".into(), 1)]),
@@ -185,16 +221,66 @@ fn vectors() -> Vec<Vector> {
     let mut bad_shape = delta_q();
     bad_shape.thoughts.shape = vec![2, 3];
     vec![
-        vector("experience_batch", "2 joint steps of 3 agents, obs_dim 2, act_dim 2, two overlapping groups", &experience(), None),
-        vector("delta_q_batch", "2 initiators, thought_dim 4", &delta_q(), None),
-        vector("weights", "two tensors; checksum = zlib.crc32 of both tensors' data bytes", &weights(), None),
-        vector("actor_status", "actor status with metrics and one finished episode", &actor_status(), None),
-        vector("learner_status", "learner status with one actor", &learner_status(), None),
-        vector("bad_schema", "ExperienceBatch with schema 2: refused naming both versions", &bad_schema, Some("schema")),
-        vector("bad_group", "ExperienceBatch whose first group has agent 0 twice", &bad_group, Some("group")),
-        vector("bad_nan", "ExperienceBatch with a NaN reward (steps[1].rewards[1])", &nan, Some("non_finite")),
-        vector("bad_checksum", "Weights whose checksum is off by one", &bad_checksum, Some("checksum")),
-        vector("bad_shape", "DeltaQBatch whose thoughts shape [2,3] disagrees with thought_dim 4", &bad_shape, Some("shape")),
+        vector(
+            "experience_batch",
+            "2 joint steps of 3 agents, obs_dim 2, act_dim 2, two overlapping groups",
+            &experience(),
+            None,
+        ),
+        vector(
+            "delta_q_batch",
+            "2 initiators, thought_dim 4",
+            &delta_q(),
+            None,
+        ),
+        vector(
+            "weights",
+            "two tensors; checksum = zlib.crc32 of both tensors' data bytes",
+            &weights(),
+            None,
+        ),
+        vector(
+            "actor_status",
+            "actor status with metrics and one finished episode",
+            &actor_status(),
+            None,
+        ),
+        vector(
+            "learner_status",
+            "learner status with one actor",
+            &learner_status(),
+            None,
+        ),
+        vector(
+            "bad_schema",
+            "ExperienceBatch with schema 2: refused naming both versions",
+            &bad_schema,
+            Some("schema"),
+        ),
+        vector(
+            "bad_group",
+            "ExperienceBatch whose first group has agent 0 twice",
+            &bad_group,
+            Some("group"),
+        ),
+        vector(
+            "bad_nan",
+            "ExperienceBatch with a NaN reward (steps[1].rewards[1])",
+            &nan,
+            Some("non_finite"),
+        ),
+        vector(
+            "bad_checksum",
+            "Weights whose checksum is off by one",
+            &bad_checksum,
+            Some("checksum"),
+        ),
+        vector(
+            "bad_shape",
+            "DeltaQBatch whose thoughts shape [2,3] disagrees with thought_dim 4",
+            &bad_shape,
+            Some("shape"),
+        ),
     ]
 }
 
@@ -218,7 +304,12 @@ fn dir() -> PathBuf {
 fn vectors_match_files() {
     let write = std::env::var_os("ATOC_WRITE_VECTORS").is_some();
     for v in vectors() {
-        assert_eq!((v.check)(&v.bytes).err().as_deref(), v.error, "{}: decoder verdict", v.name);
+        assert_eq!(
+            (v.check)(&v.bytes).err().as_deref(),
+            v.error,
+            "{}: decoder verdict",
+            v.name
+        );
         let bin = dir().join(format!("{}.msgpack", v.name));
         let desc = dir().join(format!("{}.json", v.name));
         let json_text = serde_json::to_string_pretty(&description(&v)).unwrap() + "\n";
@@ -228,9 +319,20 @@ fn vectors_match_files() {
             continue;
         }
         let on_disk = std::fs::read(&bin).unwrap_or_else(|e| panic!("{}: {e}", bin.display()));
-        assert_eq!(on_disk, v.bytes, "{} differs from what the encoder writes", bin.display());
-        assert_eq!((v.check)(&on_disk).err().as_deref(), v.error, "{}: verdict on the file", v.name);
-        let disk_json: Value = serde_json::from_str(&std::fs::read_to_string(&desc).unwrap()).unwrap();
+        assert_eq!(
+            on_disk,
+            v.bytes,
+            "{} differs from what the encoder writes",
+            bin.display()
+        );
+        assert_eq!(
+            (v.check)(&on_disk).err().as_deref(),
+            v.error,
+            "{}: verdict on the file",
+            v.name
+        );
+        let disk_json: Value =
+            serde_json::from_str(&std::fs::read_to_string(&desc).unwrap()).unwrap();
         assert_eq!(disk_json, description(&v), "{} differs", desc.display());
     }
 }

@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 
 use atoc_proto::{
-    ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group, LearnerStatus, NamedTensor, SCHEMA, Step,
-    Weights,
+    ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group,
+    LearnerStatus, NamedTensor, SCHEMA, Step, Weights,
 };
 
 /// A deterministic float pattern: distinct per (seed, index), finite, sign-mixed.
@@ -19,8 +19,14 @@ pub fn step(n: u32, obs_dim: u32, act_dim: u32, seed: u64) -> Step {
     let (nu, od, ad) = (n as usize, obs_dim as usize, act_dim as usize);
     let mut groups = Vec::new();
     if n >= 3 {
-        groups.push(Group { initiator: 0, members: vec![0, 2, 1] });
-        groups.push(Group { initiator: 1, members: vec![1, 0] });
+        groups.push(Group {
+            initiator: 0,
+            members: vec![0, 2, 1],
+        });
+        groups.push(Group {
+            initiator: 1,
+            members: vec![1, 0],
+        });
     }
     Step {
         obs: F32Array::new(vec![n, obs_dim], pattern(seed, nu * od)).unwrap(),
@@ -33,7 +39,14 @@ pub fn step(n: u32, obs_dim: u32, act_dim: u32, seed: u64) -> Step {
     }
 }
 
-pub fn experience(actor: &str, seq: u64, n: u32, obs_dim: u32, act_dim: u32, steps: usize) -> ExperienceBatch {
+pub fn experience(
+    actor: &str,
+    seq: u64,
+    n: u32,
+    obs_dim: u32,
+    act_dim: u32,
+    steps: usize,
+) -> ExperienceBatch {
     ExperienceBatch {
         schema: SCHEMA,
         actor: actor.to_owned(),
@@ -44,7 +57,9 @@ pub fn experience(actor: &str, seq: u64, n: u32, obs_dim: u32, act_dim: u32, ste
         n_agents: n,
         obs_dim,
         act_dim,
-        steps: (0..steps).map(|s| step(n, obs_dim, act_dim, seq * 100 + s as u64)).collect(),
+        steps: (0..steps)
+            .map(|s| step(n, obs_dim, act_dim, seq * 100 + s as u64))
+            .collect(),
     }
 }
 
@@ -55,15 +70,24 @@ pub fn delta_q(actor: &str, k: u32, thought_dim: u32) -> DeltaQBatch {
         episode: 4,
         policy_version: 9,
         thought_dim,
-        thoughts: F32Array::new(vec![k, thought_dim], pattern(5, (k * thought_dim) as usize)).unwrap(),
+        thoughts: F32Array::new(vec![k, thought_dim], pattern(5, (k * thought_dim) as usize))
+            .unwrap(),
         delta_q: F32Array::vector(pattern(6, k as usize)),
     }
 }
 
 pub fn weights(version: u64, floats: usize) -> Weights {
     let tensors = vec![
-        NamedTensor { name: "actor.mu1.weight".into(), shape: vec![floats as u32], data: pattern(version, floats) },
-        NamedTensor { name: "actor.mu1.bias".into(), shape: vec![2, 2], data: vec![0.5, -0.25, 1.0, 2.0] },
+        NamedTensor {
+            name: "actor.mu1.weight".into(),
+            shape: vec![floats as u32],
+            data: pattern(version, floats),
+        },
+        NamedTensor {
+            name: "actor.mu1.bias".into(),
+            shape: vec![2, 2],
+            data: vec![0.5, -0.25, 1.0, 2.0],
+        },
     ];
     Weights::new(version, "atoc", "agents", tensors)
 }
@@ -75,7 +99,10 @@ pub fn actor_status(actor: &str) -> ActorStatus {
         steps: 1500,
         episodes: 30,
         recent_return: -12.5,
-        metrics: BTreeMap::from([("collisions".to_owned(), 3.0), ("landmarks_occupied".to_owned(), 0.62)]),
+        metrics: BTreeMap::from([
+            ("collisions".to_owned(), 3.0),
+            ("landmarks_occupied".to_owned(), 0.62),
+        ]),
         version_in_use: 41,
         waiting: false,
         finished: vec![EpisodeReport {
@@ -97,7 +124,14 @@ pub fn learner_status() -> LearnerStatus {
         updates: 2100,
         buffer_fill: 75_000,
         buffer_capacity: 1_000_000,
-        per_actor: BTreeMap::from([("a0".to_owned(), ActorCounts { batches: 60, steps: 1500, last_seq: 59 })]),
+        per_actor: BTreeMap::from([(
+            "a0".to_owned(),
+            ActorCounts {
+                batches: 60,
+                steps: 1500,
+                last_seq: 59,
+            },
+        )]),
         updates_per_s: 8.5,
         steps_per_s: 9.25,
         rejected: BTreeMap::from([("malformed".to_owned(), 1)]),

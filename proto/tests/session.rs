@@ -1,0 +1,88 @@
+//! Session options become the Zenoh configuration they describe.
+
+use atoc_proto::{Mode, SessionOptions};
+
+fn get(config: &atoc_proto::zenoh::Config, key: &str) -> String {
+    config.get_json(key).unwrap()
+}
+
+#[test]
+fn defaults_are_peer_without_multicast() {
+    let c = SessionOptions::peer_listen("tcp/127.0.0.1:7447")
+        .to_config()
+        .unwrap();
+    assert_eq!(get(&c, "mode"), "\"peer\"");
+    assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+    assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
+    assert_eq!(
+        get(
+            &c,
+            "transport/link/tx/queue/congestion_control/block/wait_before_close"
+        ),
+        "300000000"
+    );
+}
+
+#[test]
+fn client_connects_to_the_router() {
+    let c = SessionOptions::client("tcp/10.0.0.1:7447")
+        .to_config()
+        .unwrap();
+    assert_eq!(get(&c, "mode"), "\"client\"");
+    assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/10.0.0.1:7447\"]");
+}
+
+#[test]
+fn options_override_a_config_file() {
+    let path = std::env::temp_dir().join(format!("atoc-proto-{}.json5", std::process::id()));
+    std::fs::write(
+        &path,
+        r#"{ mode: "client", connect: { endpoints: ["tcp/file:7447"] }, scouting: { multicast: { enabled: true } } }"#,
+    )
+    .unwrap();
+    let opts = SessionOptions {
+        mode: Mode::Router,
+        listen: vec!["tcp/0.0.0.0:7447".into()],
+        config_file: Some(path.clone()),
+        user: Some("learner".into()),
+        password: Some("pa\"ss".into()),
+        ..SessionOptions::default()
+    };
+    let c = opts.to_config().unwrap();
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(get(&c, "mode"), "\"router\"");
+    assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+    // Not given in the options: the file's value stays.
+    assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/file:7447\"]");
+    assert_eq!(get(&c, "transport/auth/usrpwd/user"), "\"learner\"");
+    assert_eq!(get(&c, "transport/auth/usrpwd/password"), "\"pa\\\"ss\"");
+}
+
+#[test]
+fn bad_settings_name_the_setting() {
+    let half = SessionOptions {
+        user: Some("u".into()),
+        ..SessionOptions::default()
+    };
+    let err = half.to_config().unwrap_err();
+    assert!(err.to_string().contains("user/password"), "{err}");
+    let missing = SessionOptions {
+        config_file: Some("/nonexistent/zenoh.json5".into()),
+        ..SessionOptions::default()
+    };
+    let err = missing.to_config().unwrap_err();
+    assert!(
+        err.to_string().contains("/nonexistent/zenoh.json5"),
+        "{err}"
+    );
+    let bad = SessionOptions::peer_connect("not an endpoint");
+    assert_eq!(bad.to_config().unwrap_err().reason(), "config");
+    assert_eq!("router".parse::<Mode>().unwrap(), Mode::Router);
+    assert!(
+        "server"
+            .parse::<Mode>()
+            .unwrap_err()
+            .to_string()
+            .contains("peer, client, router")
+    );
+}
