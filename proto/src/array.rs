@@ -141,7 +141,7 @@ pub mod f32_le {
         }
 
         fn visit_bytes<E: de::Error>(self, bytes: &[u8]) -> Result<Vec<f32>, E> {
-            if bytes.len() % 4 != 0 {
+            if !bytes.len().is_multiple_of(4) {
                 return Err(E::custom(format_args!(
                     "f32 data is {} bytes, not a multiple of 4",
                     bytes.len()
