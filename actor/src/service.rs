@@ -70,8 +70,10 @@ impl Links {
         }
         // Reliable: the status carries the finished episodes' reports, which the learner logs.
         let status = atoc_proto::reliable_publisher(&session, &keys::actor_status(run, id)).await?;
-        let weights = MessageQueue::subscribe(&session, &keys::weights_all(run), 8).await?;
-        let learner = MessageQueue::subscribe(&session, &keys::learner_status(run), 64).await?;
+        // Drop-oldest queues: only the newest weights and status matter, and a blocking queue here
+        // could close a cycle (actor blocked putting experience, learner blocked putting weights).
+        let weights = MessageQueue::subscribe_latest(&session, &keys::weights_all(run), 4).await?;
+        let learner = MessageQueue::subscribe_latest(&session, &keys::learner_status(run), 4).await?;
         let alive = atoc_proto::declare_alive(&session, run, id).await?;
         Ok(Self { session, exp, dq, status, weights, learner, _alive: alive })
     }

@@ -41,7 +41,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     anyhow::ensure!((1..=10_000).contains(&a.episodes), "--episodes {} is invalid: must be in 1..=10000", a.episodes);
     let ckpt = a.checkpoint.as_deref().map(resolve_checkpoint).transpose()?;
     let mut cfg = match &ckpt {
-        Some(dir) => config_of(dir)?,
+        Some(dir) => run_config_of(dir)?,
         None => a.config.resolve()?,
     };
     if let Some(n) = a.config.agents {
@@ -54,7 +54,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let episodes = match a.policy.as_str() {
         "random" => play_random(&cfg.scenario, a.episodes, a.eval_seed)?,
         "trained" | "untrained" => {
-            let policies = policies(&cfg, ckpt.as_deref().filter(|_| a.policy == "trained"), &dev)?;
+            let policies = load_policies(&cfg, ckpt.as_deref().filter(|_| a.policy == "trained"), &dev)?;
             if a.policy == "trained" && ckpt.is_none() {
                 bail!("--policy trained needs --checkpoint");
             }
@@ -72,7 +72,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
 }
 
 /// A run directory means its newest checkpoint.
-fn resolve_checkpoint(p: &Path) -> Result<PathBuf> {
+pub fn resolve_checkpoint(p: &Path) -> Result<PathBuf> {
     if p.join("state.json").is_file() {
         return Ok(p.to_path_buf());
     }
@@ -80,12 +80,12 @@ fn resolve_checkpoint(p: &Path) -> Result<PathBuf> {
         .with_context(|| format!("{} is neither a checkpoint nor a run directory with checkpoints", p.display()))
 }
 
-fn config_of(dir: &Path) -> Result<RunConfig> {
+pub fn run_config_of(dir: &Path) -> Result<RunConfig> {
     let state = atoc_learner::checkpoint::read_state(dir)?;
     serde_json::from_value(state.config).with_context(|| format!("the run config stored in {} is invalid", dir.display()))
 }
 
-fn policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::Device) -> Result<Vec<TeamPolicy>> {
+pub fn load_policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::Device) -> Result<Vec<TeamPolicy>> {
     dev.seed(cfg.seed);
     cfg.teams()?
         .into_iter()

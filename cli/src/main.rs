@@ -4,6 +4,7 @@ mod config;
 mod evaluate;
 mod net;
 mod plot;
+mod render;
 mod signals;
 mod train;
 
@@ -37,6 +38,8 @@ enum Cmd {
     Eval(evaluate::EvalArgs),
     /// Draw learning curves from a run's metrics.jsonl as PNG.
     Plot(plot::PlotArgs),
+    /// Draw one test game with a checkpoint as SVG frames, communication groups as edges.
+    Render(render::RenderArgs),
     /// Print the resolved run config as TOML (every field, with defaults) and exit.
     PrintConfig {
         #[command(flatten)]
@@ -98,6 +101,7 @@ fn main() {
         Cmd::Router(a) => router(a),
         Cmd::Eval(a) => evaluate::run(a),
         Cmd::Plot(a) => plot::run(a),
+        Cmd::Render(a) => render::run(a),
         Cmd::PrintConfig { config } => config.resolve().and_then(|c| c.to_toml()).map(|t| print!("{t}")),
     };
     if let Err(e) = result {

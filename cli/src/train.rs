@@ -121,8 +121,9 @@ fn spawn_all(cfg: &Path, dir: &Path, endpoint: &str, actors: usize, seed: u64, r
 fn monitor(cfg: &crate::config::RunConfig, endpoint: &str, kids: &mut Children, stop: &std::sync::atomic::AtomicBool, quiet: bool) -> Result<Option<i32>> {
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
     let session = rt.block_on(atoc_proto::open_session(&SessionOptions::peer_connect(endpoint)))?;
-    let lq: MessageQueue<LearnerStatus> = rt.block_on(MessageQueue::subscribe(&session, &keys::learner_status(&cfg.run), 64))?;
-    let aq: MessageQueue<ActorStatus> = rt.block_on(MessageQueue::subscribe(&session, &keys::actor_status_all(&cfg.run), 64))?;
+    // Drop-oldest: a stalled terminal must never hold back the actors' reliable status puts.
+    let lq: MessageQueue<LearnerStatus> = rt.block_on(MessageQueue::subscribe_latest(&session, &keys::learner_status(&cfg.run), 8))?;
+    let aq: MessageQueue<ActorStatus> = rt.block_on(MessageQueue::subscribe_latest(&session, &keys::actor_status_all(&cfg.run), 256))?;
     let bar = progress_bar(cfg, quiet);
     let mut actors: BTreeMap<String, ActorStatus> = BTreeMap::new();
     let mut learner: Option<LearnerStatus> = None;
