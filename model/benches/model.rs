@@ -1,7 +1,9 @@
 //! Criterion benchmarks of the two hot paths: the actor's rollout forward pass and the learner's
 //! actor-loss forward+backward.
 
-use atoc_model::{ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, tensor2, to_vec};
+use atoc_model::{
+    ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, tensor2, to_vec,
+};
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
@@ -58,7 +60,12 @@ fn fwd_bwd_2560(c: &mut Criterion) {
             let o = tensor2(&obs, n, OBS, &dev);
             let loss = critic.q(o.clone(), actor.act(o, &plan)).mean().neg();
             let grads = loss.backward();
-            let g = actor.channel.w_hh.val().grad(&grads).expect("channel gradient");
+            let g = actor
+                .channel
+                .w_hh
+                .val()
+                .grad(&grads)
+                .expect("channel gradient");
             black_box(to_vec(g.sum()))
         })
     });

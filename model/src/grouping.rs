@@ -42,7 +42,9 @@ fn initiator_order(probs: &[f32], initiators: &[bool]) -> Vec<usize> {
     let mut order: Vec<usize> = (0..initiators.len()).filter(|&i| initiators[i]).collect();
     order.sort_by(|&a, &b| {
         let (pa, pb) = (probs[a], probs[b]);
-        pb.partial_cmp(&pa).unwrap_or(Ordering::Equal).then(a.cmp(&b))
+        pb.partial_cmp(&pa)
+            .unwrap_or(Ordering::Equal)
+            .then(a.cmp(&b))
     });
     order
 }
@@ -68,7 +70,11 @@ pub fn form_groups(
 ) -> Vec<Group> {
     let n = probs.len();
     assert_eq!(initiators.len(), n, "initiators: one flag per agent ({n})");
-    assert_eq!(fields.len(), n, "fields: one observable field per agent ({n})");
+    assert_eq!(
+        fields.len(),
+        n,
+        "fields: one observable field per agent ({n})"
+    );
     let mut selected = vec![false; n];
     let mut groups = Vec::new();
     for i in initiator_order(probs, initiators) {
@@ -82,7 +88,10 @@ pub fn form_groups(
         let mut members = Vec::with_capacity(collaborators.len() + 1);
         members.push(i);
         members.extend(collaborators);
-        groups.push(Group { initiator: i, members });
+        groups.push(Group {
+            initiator: i,
+            members,
+        });
     }
     groups
 }
@@ -112,9 +121,8 @@ fn pick_collaborators(
         };
         candidates.push((class, d, j));
     }
-    let by_distance = |a: &(Class, f32, usize), b: &(Class, f32, usize)| {
-        a.1.total_cmp(&b.1).then(a.2.cmp(&b.2))
-    };
+    let by_distance =
+        |a: &(Class, f32, usize), b: &(Class, f32, usize)| a.1.total_cmp(&b.1).then(a.2.cmp(&b.2));
     candidates.sort_by(|a, b| a.0.cmp(&b.0).then_with(|| by_distance(a, b)));
     candidates.truncate(m);
     // The group lists collaborators by distance, whatever class brought them in.

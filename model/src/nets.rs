@@ -99,7 +99,12 @@ impl ActorNet {
             CommPlan::None => h,
             CommPlan::Groups(p) | CommPlan::Sequence(p) => {
                 let rows = h.dims()[0];
-                assert_eq!(rows, p.n_rows(), "plan built for {} rows, got {rows}", p.n_rows());
+                assert_eq!(
+                    rows,
+                    p.n_rows(),
+                    "plan built for {} rows, got {rows}",
+                    p.n_rows()
+                );
                 if p.n_waves() == 0 {
                     return h;
                 }

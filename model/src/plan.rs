@@ -16,11 +16,20 @@ pub enum PlanError {
     #[error("group {group} is empty")]
     EmptyGroup { group: usize },
     #[error("group {group}: member {member} out of range 0..{n_rows}")]
-    MemberOutOfRange { group: usize, member: usize, n_rows: usize },
+    MemberOutOfRange {
+        group: usize,
+        member: usize,
+        n_rows: usize,
+    },
     #[error("group {group}: member {member} appears twice")]
     DuplicateMember { group: usize, member: usize },
     #[error("segment {segment} = {start}..{end} is not inside 0..{n_rows}")]
-    BadSegment { segment: usize, start: usize, end: usize, n_rows: usize },
+    BadSegment {
+        segment: usize,
+        start: usize,
+        end: usize,
+        n_rows: usize,
+    },
     #[error("segment {segment} overlaps an earlier segment")]
     OverlappingSegments { segment: usize },
 }
@@ -66,7 +75,10 @@ impl CommPlan {
 
     pub fn try_commnet(segments: Vec<Range<usize>>) -> Result<Self, PlanError> {
         check_segments(&segments, usize::MAX)?;
-        Ok(CommPlan::Mean(MeanPlan { segments, cache: DeviceCache::default() }))
+        Ok(CommPlan::Mean(MeanPlan {
+            segments,
+            cache: DeviceCache::default(),
+        }))
     }
 
     /// The BiCNet plan: each segment is one sequence in index order; `n_rows` is the batch size.
@@ -110,7 +122,9 @@ fn check_segments(segments: &[Range<usize>], n_rows: usize) -> Result<(), PlanEr
             });
         }
         if k > 0 && sorted[k - 1].1.end > s.start {
-            return Err(PlanError::OverlappingSegments { segment: (*i).max(sorted[k - 1].0) });
+            return Err(PlanError::OverlappingSegments {
+                segment: (*i).max(sorted[k - 1].0),
+            });
         }
     }
     Ok(())
@@ -126,7 +140,9 @@ struct DeviceCache<T> {
 // By hand: the derive would demand `T: Default`, which tensors are not.
 impl<T> Default for DeviceCache<T> {
     fn default() -> Self {
-        Self { entries: Mutex::new(Vec::new()) }
+        Self {
+            entries: Mutex::new(Vec::new()),
+        }
     }
 }
 
@@ -197,8 +213,12 @@ impl GroupPlan {
         let mut bank_rows = n_rows;
         let mut waves = Vec::with_capacity(n_waves);
         for w in 0..n_waves {
-            let members: Vec<&Group> =
-                groups.iter().zip(&wave_of).filter(|&(_, &gw)| gw == w).map(|(g, _)| g).collect();
+            let members: Vec<&Group> = groups
+                .iter()
+                .zip(&wave_of)
+                .filter(|&(_, &gw)| gw == w)
+                .map(|(g, _)| g)
+                .collect();
             let wave = build_wave(&members, &loc);
             // Outputs land after the current bank in member order.
             for (k, &row) in members.iter().flat_map(|g| g.members.iter()).enumerate() {
@@ -247,7 +267,10 @@ impl GroupPlan {
                 groups: w.groups,
             })
             .collect();
-        PlanTensors { waves, final_loc: index_tensor(&self.final_loc, device) }
+        PlanTensors {
+            waves,
+            final_loc: index_tensor(&self.final_loc, device),
+        }
     }
 }
 
@@ -259,10 +282,17 @@ fn validate_groups(groups: &[Group], n_rows: usize) -> Result<(), PlanError> {
         }
         for &m in &g.members {
             if m >= n_rows {
-                return Err(PlanError::MemberOutOfRange { group: gi, member: m, n_rows });
+                return Err(PlanError::MemberOutOfRange {
+                    group: gi,
+                    member: m,
+                    n_rows,
+                });
             }
             if stamp[m] == gi {
-                return Err(PlanError::DuplicateMember { group: gi, member: m });
+                return Err(PlanError::DuplicateMember {
+                    group: gi,
+                    member: m,
+                });
             }
             stamp[m] = gi;
         }
@@ -304,7 +334,13 @@ fn build_wave(groups: &[&Group], loc: &[usize]) -> Wave {
             bwd_out.push(block + (n - 1 - p) * n_groups + gi);
         }
     }
-    Wave { input, fwd_out, bwd_out, steps, groups: n_groups }
+    Wave {
+        input,
+        fwd_out,
+        bwd_out,
+        steps,
+        groups: n_groups,
+    }
 }
 
 /// CommNet segments and their cached averaging tensors.
@@ -316,7 +352,10 @@ pub struct MeanPlan {
 
 impl Clone for MeanPlan {
     fn clone(&self) -> Self {
-        Self { segments: self.segments.clone(), cache: DeviceCache::default() }
+        Self {
+            segments: self.segments.clone(),
+            cache: DeviceCache::default(),
+        }
     }
 }
 
@@ -338,9 +377,15 @@ impl MeanPlan {
     }
 
     pub(crate) fn tensors(&self, n_rows: usize, device: &Device) -> MeanTensors {
-        let (n, t) = self.cache.get_or_build(device, || (n_rows, self.build(n_rows, device)));
+        let (n, t) = self
+            .cache
+            .get_or_build(device, || (n_rows, self.build(n_rows, device)));
         // A CommNet plan serves batches of one size; another size is valid, just not cached.
-        if n == n_rows { t } else { self.build(n_rows, device) }
+        if n == n_rows {
+            t
+        } else {
+            self.build(n_rows, device)
+        }
     }
 
     fn build(&self, n_rows: usize, device: &Device) -> MeanTensors {

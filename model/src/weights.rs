@@ -25,9 +25,18 @@ pub enum WeightsError {
     #[error("weights: tensor {name:?} is missing")]
     Missing { name: String },
     #[error("weights: tensor {name:?} has shape {got:?}, the model expects {expected:?}")]
-    Shape { name: String, expected: Vec<usize>, got: Vec<usize> },
+    Shape {
+        name: String,
+        expected: Vec<usize>,
+        got: Vec<usize>,
+    },
     #[error("weights: tensor {name:?} has {got} values, its shape {shape:?} needs {expected}")]
-    Length { name: String, shape: Vec<usize>, expected: usize, got: usize },
+    Length {
+        name: String,
+        shape: Vec<usize>,
+        expected: usize,
+        got: usize,
+    },
     #[error("weights: tensor {name:?} is not part of the model")]
     Unexpected { name: String },
     #[error("weights: tensor {name:?} appears twice")]
@@ -35,7 +44,10 @@ pub enum WeightsError {
     #[error("weights: tensor {name:?} has dtype {dtype}, only F32 is supported")]
     Dtype { name: String, dtype: String },
     #[error("weights file {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("weights file {path}: not a valid safetensors file: {reason}")]
     Format { path: String, reason: String },
 }
@@ -82,7 +94,10 @@ impl ModuleVisitor for Exporter {
 
 /// Every float parameter of `m`, in the module's declaration order (deterministic).
 pub fn export_named<M: Module>(m: &M) -> Vec<NamedTensor> {
-    let mut e = Exporter { path: Path_::default(), out: Vec::new() };
+    let mut e = Exporter {
+        path: Path_::default(),
+        out: Vec::new(),
+    };
     m.visit(&mut e);
     e.out
 }
@@ -112,14 +127,21 @@ impl ModuleMapper for Importer<'_> {
         };
         let expected = param.dims().to_vec();
         if src.shape != expected {
-            self.error = Some(WeightsError::Shape { name, expected, got: src.shape.clone() });
+            self.error = Some(WeightsError::Shape {
+                name,
+                expected,
+                got: src.shape.clone(),
+            });
             return param;
         }
         self.used.push(name);
         param.map(|old| {
             let device = old.device();
             let grad = old.is_require_grad();
-            let new = Tensor::<D>::from_data(TensorData::new(src.data.clone(), src.shape.clone()), &device);
+            let new = Tensor::<D>::from_data(
+                TensorData::new(src.data.clone(), src.shape.clone()),
+                &device,
+            );
             // Keep the parameter trainable exactly when it was (same ParamId, so optimiser state
             // keyed by it still applies).
             if grad { new.require_grad() } else { new }
@@ -141,7 +163,9 @@ fn check_list(tensors: &[NamedTensor]) -> Result<HashMap<&str, &NamedTensor>, We
             });
         }
         if by_name.insert(t.name.as_str(), t).is_some() {
-            return Err(WeightsError::Duplicate { name: t.name.clone() });
+            return Err(WeightsError::Duplicate {
+                name: t.name.clone(),
+            });
         }
     }
     Ok(by_name)
@@ -152,7 +176,12 @@ fn check_list(tensors: &[NamedTensor]) -> Result<HashMap<&str, &NamedTensor>, We
 /// given tensor must belong to the model (a mismatch usually means another method or config).
 pub fn import_named<M: Module>(m: M, tensors: &[NamedTensor]) -> Result<M, WeightsError> {
     let by_name = check_list(tensors)?;
-    let mut imp = Importer { path: Path_::default(), by_name, used: Vec::new(), error: None };
+    let mut imp = Importer {
+        path: Path_::default(),
+        by_name,
+        used: Vec::new(),
+        error: None,
+    };
     let m = m.map(&mut imp);
     if let Some(e) = imp.error {
         return Err(e);
@@ -161,7 +190,9 @@ pub fn import_named<M: Module>(m: M, tensors: &[NamedTensor]) -> Result<M, Weigh
         let used: std::collections::HashSet<&str> = imp.used.iter().map(String::as_str).collect();
         let extra = tensors.iter().find(|t| !used.contains(t.name.as_str()));
         if let Some(t) = extra {
-            return Err(WeightsError::Unexpected { name: t.name.clone() });
+            return Err(WeightsError::Unexpected {
+                name: t.name.clone(),
+            });
         }
     }
     Ok(m)
@@ -174,7 +205,10 @@ pub fn strip_prefix(tensors: &[NamedTensor], prefix: &str) -> Vec<NamedTensor> {
     tensors
         .iter()
         .filter_map(|t| {
-            t.name.strip_prefix(&p).map(|rest| NamedTensor { name: rest.to_string(), ..t.clone() })
+            t.name.strip_prefix(&p).map(|rest| NamedTensor {
+                name: rest.to_string(),
+                ..t.clone()
+            })
         })
         .collect()
 }
@@ -195,44 +229,68 @@ pub fn to_safetensors_bytes(tensors: &[NamedTensor]) -> Result<Vec<u8>, WeightsE
                 .map(|v| (t.name.clone(), v))
         })
         .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| WeightsError::Format { path: "<memory>".into(), reason: e.to_string() })?;
-    safetensors::serialize(views, None)
-        .map_err(|e| WeightsError::Format { path: "<memory>".into(), reason: e.to_string() })
+        .map_err(|e| WeightsError::Format {
+            path: "<memory>".into(),
+            reason: e.to_string(),
+        })?;
+    safetensors::serialize(views, None).map_err(|e| WeightsError::Format {
+        path: "<memory>".into(),
+        reason: e.to_string(),
+    })
 }
 
 /// Parses safetensors bytes; tensors come back sorted by name. `origin` names the source in
 /// errors.
-pub fn from_safetensors_bytes(bytes: &[u8], origin: &str) -> Result<Vec<NamedTensor>, WeightsError> {
-    let st = safetensors::SafeTensors::deserialize(bytes)
-        .map_err(|e| WeightsError::Format { path: origin.into(), reason: e.to_string() })?;
+pub fn from_safetensors_bytes(
+    bytes: &[u8],
+    origin: &str,
+) -> Result<Vec<NamedTensor>, WeightsError> {
+    let st = safetensors::SafeTensors::deserialize(bytes).map_err(|e| WeightsError::Format {
+        path: origin.into(),
+        reason: e.to_string(),
+    })?;
     let mut out: Vec<NamedTensor> = Vec::with_capacity(st.len());
     for (name, view) in st.tensors() {
         if view.dtype() != safetensors::Dtype::F32 {
-            return Err(WeightsError::Dtype { name, dtype: format!("{:?}", view.dtype()) });
+            return Err(WeightsError::Dtype {
+                name,
+                dtype: format!("{:?}", view.dtype()),
+            });
         }
         let data = view
             .data()
             .chunks_exact(4)
             .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect();
-        out.push(NamedTensor { name, shape: view.shape().to_vec(), data });
+        out.push(NamedTensor {
+            name,
+            shape: view.shape().to_vec(),
+            data,
+        });
     }
     out.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(out)
 }
 
 /// Writes the tensors as a safetensors file.
-pub fn save_safetensors(path: impl AsRef<Path>, tensors: &[NamedTensor]) -> Result<(), WeightsError> {
+pub fn save_safetensors(
+    path: impl AsRef<Path>,
+    tensors: &[NamedTensor],
+) -> Result<(), WeightsError> {
     let path = path.as_ref();
     let bytes = to_safetensors_bytes(tensors)?;
-    std::fs::write(path, bytes)
-        .map_err(|source| WeightsError::Io { path: path.display().to_string(), source })
+    std::fs::write(path, bytes).map_err(|source| WeightsError::Io {
+        path: path.display().to_string(),
+        source,
+    })
 }
 
 /// Reads a safetensors file of F32 tensors, sorted by name.
 pub fn load_safetensors(path: impl AsRef<Path>) -> Result<Vec<NamedTensor>, WeightsError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path)
-        .map_err(|source| WeightsError::Io { path: path.display().to_string(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| WeightsError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
     from_safetensors_bytes(&bytes, &path.display().to_string())
 }

@@ -35,7 +35,12 @@ fn batched_equals_one_by_one_on_random_overlapping_groups() {
         let n = r.random_range(2..30);
         let count = r.random_range(1..14);
         let groups = random_groups(&mut r, n, count);
-        let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &device);
+        let h = tensor2(
+            &rand_vec(&mut r, n * cfg.thought_dim),
+            n,
+            cfg.thought_dim,
+            &device,
+        );
         let plan = CommPlan::groups(&groups, n);
         if let CommPlan::Groups(p) = &plan {
             max_waves = max_waves.max(p.n_waves());
@@ -43,9 +48,15 @@ fn batched_equals_one_by_one_on_random_overlapping_groups() {
         let batched = actor.integrate(h.clone(), &plan);
         let reference = actor.integrate_one_by_one(h, &groups);
         let d = max_abs_diff(batched, reference);
-        assert!(d < 1e-5, "case {case}: n={n}, groups {groups:?}: max |diff| {d}");
+        assert!(
+            d < 1e-5,
+            "case {case}: n={n}, groups {groups:?}: max |diff| {d}"
+        );
     }
-    assert!(max_waves >= 3, "the cases should exercise several waves, got {max_waves}");
+    assert!(
+        max_waves >= 3,
+        "the cases should exercise several waves, got {max_waves}"
+    );
 }
 
 #[test]
@@ -55,7 +66,12 @@ fn plan_is_reusable_and_rows_outside_groups_keep_their_thought() {
     let actor = ActorNet::new(&cfg, &device);
     let mut r = rng(3);
     let n = 6;
-    let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &device);
+    let h = tensor2(
+        &rand_vec(&mut r, n * cfg.thought_dim),
+        n,
+        cfg.thought_dim,
+        &device,
+    );
     let plan = CommPlan::groups(&[Group::from_members(vec![4, 1, 2])], n);
     let first = to_vec(actor.integrate(h.clone(), &plan));
     let second = to_vec(actor.integrate(h.clone(), &plan));
@@ -63,9 +79,17 @@ fn plan_is_reusable_and_rows_outside_groups_keep_their_thought() {
     let hv = to_vec(h);
     let d = cfg.thought_dim;
     for row in [0, 3, 5] {
-        assert_eq!(first[row * d..(row + 1) * d], hv[row * d..(row + 1) * d], "row {row}");
+        assert_eq!(
+            first[row * d..(row + 1) * d],
+            hv[row * d..(row + 1) * d],
+            "row {row}"
+        );
     }
-    assert_ne!(first[d..2 * d], hv[d..2 * d], "a group member's thought changes");
+    assert_ne!(
+        first[d..2 * d],
+        hv[d..2 * d],
+        "a group member's thought changes"
+    );
 }
 
 #[test]
@@ -84,13 +108,19 @@ fn stacked_joint_steps_with_global_indices_match_each_step_alone() {
         let slice = &h_all[s * n * cfg.thought_dim..(s + 1) * n * cfg.thought_dim];
         let h = tensor2(slice, n, cfg.thought_dim, &device);
         expected.extend(to_vec(actor.integrate(h, &CommPlan::groups(&groups, n))));
-        all_groups.extend(groups.into_iter().map(|g| {
-            Group::from_members(g.members.iter().map(|m| m + s * n).collect())
-        }));
+        all_groups.extend(
+            groups
+                .into_iter()
+                .map(|g| Group::from_members(g.members.iter().map(|m| m + s * n).collect())),
+        );
     }
     let h = tensor2(&h_all, steps * n, cfg.thought_dim, &device);
     let got = to_vec(actor.integrate(h, &CommPlan::groups(&all_groups, steps * n)));
-    let d = got.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+    let d = got
+        .iter()
+        .zip(&expected)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
     assert!(d < 1e-5, "max |diff| {d}");
 }
 
@@ -107,8 +137,12 @@ fn scalar_lstm(xs: &[Vec<f64>], w_ih: &[f32], w_hh: &[f32], b: &[f32], h: usize)
         let mut z = vec![0.0; 4 * h];
         for (k, zk) in z.iter_mut().enumerate() {
             *zk = b[k] as f64
-                + (0..d_in).map(|i| x[i] * w_ih[i * 4 * h + k] as f64).sum::<f64>()
-                + (0..h).map(|j| hs[j] * w_hh[j * 4 * h + k] as f64).sum::<f64>();
+                + (0..d_in)
+                    .map(|i| x[i] * w_ih[i * 4 * h + k] as f64)
+                    .sum::<f64>()
+                + (0..h)
+                    .map(|j| hs[j] * w_hh[j * 4 * h + k] as f64)
+                    .sum::<f64>();
         }
         for u in 0..h {
             let (i, f) = (sigmoid(z[u]), sigmoid(z[h + u]));
@@ -134,7 +168,10 @@ fn channel_is_a_bidirectional_lstm_in_group_order() {
     let mut r = rng(5);
     let n = 4;
     let x = rand_vec(&mut r, n * d);
-    let xs: Vec<Vec<f64>> = x.chunks(d).map(|c| c.iter().map(|&v| v as f64).collect()).collect();
+    let xs: Vec<Vec<f64>> = x
+        .chunks(d)
+        .map(|c| c.iter().map(|&v| v as f64).collect())
+        .collect();
     let fwd = scalar_lstm(&xs, &w_ih[..ih], &w_hh[..hh], &bias[..bb], h);
     let rev: Vec<Vec<f64>> = xs.iter().rev().cloned().collect();
     let mut bwd = scalar_lstm(&rev, &w_ih[ih..], &w_hh[hh..], &bias[bb..], h);
@@ -178,7 +215,11 @@ fn commnet_is_mean_of_the_other_agents_in_the_segment() {
             }
         }
     }
-    assert_eq!(&got[7 * d..9 * d], &hv[7 * d..9 * d], "rows without others keep h");
+    assert_eq!(
+        &got[7 * d..9 * d],
+        &hv[7 * d..9 * d],
+        "rows without others keep h"
+    );
 }
 
 #[test]
@@ -191,20 +232,35 @@ fn bicnet_runs_each_segment_in_index_order_and_none_is_identity() {
     let n = 8;
     let h = tensor2(&rand_vec(&mut r, n * d), n, d, &device);
     let got = actor.integrate(h.clone(), &CommPlan::bicnet(vec![0..5, 5..8], n));
-    let groups = [Group::from_members((0..5).collect()), Group::from_members((5..8).collect())];
+    let groups = [
+        Group::from_members((0..5).collect()),
+        Group::from_members((5..8).collect()),
+    ];
     let want = actor.integrate_one_by_one(h.clone(), &groups);
     assert!(max_abs_diff(got, want) < 1e-5);
-    assert_eq!(max_abs_diff(actor.integrate(h.clone(), &CommPlan::none()), h), 0.0);
+    assert_eq!(
+        max_abs_diff(actor.integrate(h.clone(), &CommPlan::none()), h),
+        0.0
+    );
 }
 
 #[test]
 fn invalid_plans_are_errors_naming_the_problem() {
     let bad = CommPlan::try_groups(&[Group::from_members(vec![0, 5])], 3).unwrap_err();
     assert_eq!(bad.to_string(), "group 0: member 5 out of range 0..3");
-    let dup = CommPlan::try_groups(&[Group::from_members(vec![1]), Group::from_members(vec![0, 2, 0])], 3);
-    assert_eq!(dup.unwrap_err().to_string(), "group 1: member 0 appears twice");
+    let dup = CommPlan::try_groups(
+        &[
+            Group::from_members(vec![1]),
+            Group::from_members(vec![0, 2, 0]),
+        ],
+        3,
+    );
+    assert_eq!(
+        dup.unwrap_err().to_string(),
+        "group 1: member 0 appears twice"
+    );
     assert!(CommPlan::try_commnet(vec![0..4, 3..6]).is_err());
-    assert!(CommPlan::try_bicnet(vec![0..4], 3).is_err());
+    assert!(CommPlan::try_bicnet(vec![0..4, 4..5], 3).is_err());
 }
 
 #[test]

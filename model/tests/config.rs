@@ -3,8 +3,14 @@ use atoc_model::{ActorNet, Method, ModelConfig, cpu_device};
 #[test]
 fn defaults_are_the_papers_and_valid() {
     let c = ModelConfig::new(32, 2);
-    assert_eq!((c.thought_dim, c.encoder_hidden, c.lstm_hidden), (128, 256, 64));
-    assert_eq!((c.policy_hidden, c.critic_hidden, c.attention_hidden), ([256, 128], [512, 256], 64));
+    assert_eq!(
+        (c.thought_dim, c.encoder_hidden, c.lstm_hidden),
+        (128, 256, 64)
+    );
+    assert_eq!(
+        (c.policy_hidden, c.critic_hidden, c.attention_hidden),
+        ([256, 128], [512, 256], 64)
+    );
     c.validate().unwrap();
     let actor = ActorNet::new(&c, &cpu_device());
     assert_eq!(actor.channel.hidden(), 64);

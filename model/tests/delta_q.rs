@@ -3,8 +3,8 @@
 mod common;
 
 use atoc_model::{
-    ModelConfig, NamedTensor, TeamNets, cpu_device, delta_q, export_named, import_named, tensor2,
-    Group,
+    Group, ModelConfig, NamedTensor, TeamNets, cpu_device, delta_q, export_named, import_named,
+    tensor2,
 };
 
 /// Sizes where every layer can be written down: one action, two thought units.
@@ -22,7 +22,10 @@ fn cfg() -> ModelConfig {
 }
 
 fn set(tensors: &mut [NamedTensor], name: &str, data: &[f32]) {
-    let t = tensors.iter_mut().find(|t| t.name == name).unwrap_or_else(|| panic!("{name}"));
+    let t = tensors
+        .iter_mut()
+        .find(|t| t.name == name)
+        .unwrap_or_else(|| panic!("{name}"));
     assert_eq!(t.data.len(), data.len(), "{name}");
     t.data = data.to_vec();
 }
@@ -44,7 +47,11 @@ fn hand_made_nets() -> TeamNets {
     set(&mut w, "actor.encoder.l1.weight", &[1.0, 0.0]);
     set(&mut w, "actor.encoder.l2.weight", &[1.0, 0.0]);
     // Gate pre-activations i, f, g, o for each direction: constant, input ignored.
-    set(&mut w, "actor.channel.bias", &[BIG, -BIG, GAMMA.atanh(), BIG, BIG, -BIG, GAMMA.atanh(), BIG]);
+    set(
+        &mut w,
+        "actor.channel.bias",
+        &[BIG, -BIG, GAMMA.atanh(), BIG, BIG, -BIG, GAMMA.atanh(), BIG],
+    );
     // μ_II input is [h0, h1, h̃0, h̃1]; a bias of 1 keeps ReLUs linear, removed again in l3.
     set(&mut w, "actor.policy.l1.weight", &[0.0, 0.0, 1.0, 0.0]);
     set(&mut w, "actor.policy.l1.bias", &[1.0]);
@@ -76,9 +83,16 @@ fn delta_q_matches_the_closed_form() {
     let a_comm = h_tilde0.tanh();
     let o0 = |j: usize| obs[2 * j] as f64;
     for (g, &dq) in groups.iter().zip(&got) {
-        let want: f64 = g.members.iter().map(|&j| K as f64 * (a_comm - o0(j).tanh())).sum::<f64>()
+        let want: f64 = g
+            .members
+            .iter()
+            .map(|&j| K as f64 * (a_comm - o0(j).tanh()))
+            .sum::<f64>()
             / g.len() as f64;
-        assert!((dq as f64 - want).abs() < 1e-5, "group {g:?}: {dq} vs {want}");
+        assert!(
+            (dq as f64 - want).abs() < 1e-5,
+            "group {g:?}: {dq} vs {want}"
+        );
     }
     assert!(delta_q(&nets, tensor2(&obs, n, 2, &cpu_device()), &[]).is_empty());
 }
@@ -88,14 +102,22 @@ fn delta_q_is_zero_when_the_policy_ignores_the_channel() {
     let nets = TeamNets::new(&common::small_cfg(), &cpu_device());
     let mut w = export_named(&nets);
     let cfg = common::small_cfg();
-    let t = w.iter_mut().find(|t| t.name == "actor.policy.l1.weight").unwrap();
+    let t = w
+        .iter_mut()
+        .find(|t| t.name == "actor.policy.l1.weight")
+        .unwrap();
     // Rows thought_dim.. of the [2·thought, hidden] weight read h̃.
     let cols = cfg.policy_hidden[0];
-    t.data[cfg.thought_dim * cols..].iter_mut().for_each(|v| *v = 0.0);
+    t.data[cfg.thought_dim * cols..]
+        .iter_mut()
+        .for_each(|v| *v = 0.0);
     let nets = import_named(nets, &w).unwrap();
     let mut r = common::rng(1);
     let obs = common::rand_vec(&mut r, 6 * cfg.obs_dim);
-    let groups = vec![Group::from_members(vec![0, 1, 2]), Group::from_members(vec![3, 4, 1])];
+    let groups = vec![
+        Group::from_members(vec![0, 1, 2]),
+        Group::from_members(vec![3, 4, 1]),
+    ];
     let dq = delta_q(&nets, tensor2(&obs, 6, cfg.obs_dim, &cpu_device()), &groups);
     assert_eq!(dq, vec![0.0, 0.0]);
 }

@@ -53,15 +53,24 @@ fn initiator_action_depends_on_collaborator_observation_as_finite_differences_sa
     let plain = actor.valid();
     for row in [1, 2] {
         let g = &grad[row * cfg.obs_dim..(row + 1) * cfg.obs_dim];
-        assert!(g.iter().any(|v| v.abs() > 1e-6), "collaborator {row}: zero gradient {g:?}");
+        assert!(
+            g.iter().any(|v| v.abs() > 1e-6),
+            "collaborator {row}: zero gradient {g:?}"
+        );
         let fd = action_grad_fd(&plain, &obs, &plan, row);
         for (k, (&a, &n)) in g.iter().zip(&fd).enumerate() {
             let tol = 2e-3 + 2e-2 * n.abs();
-            assert!((a as f64 - n).abs() < tol, "row {row} dim {k}: autodiff {a} vs fd {n}");
+            assert!(
+                (a as f64 - n).abs() < tol,
+                "row {row} dim {k}: autodiff {a} vs fd {n}"
+            );
         }
     }
     let outside = &grad[3 * cfg.obs_dim..];
-    assert!(outside.iter().all(|&v| v == 0.0), "agent 3 is in no group: {outside:?}");
+    assert!(
+        outside.iter().all(|&v| v == 0.0),
+        "agent 3 is in no group: {outside:?}"
+    );
 }
 
 #[test]
@@ -70,9 +79,15 @@ fn without_communication_the_gradient_is_exactly_zero() {
     let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
     let mut r = rng(22);
     let obs = rand_vec(&mut r, N * cfg.obs_dim);
-    for plan in [CommPlan::none(), CommPlan::groups(&[Group::from_members(vec![1, 2])], N)] {
+    for plan in [
+        CommPlan::none(),
+        CommPlan::groups(&[Group::from_members(vec![1, 2])], N),
+    ] {
         let grad = action_grad(&actor, &obs, &plan);
-        assert!(grad[..cfg.obs_dim].iter().any(|&v| v != 0.0), "own observation matters");
+        assert!(
+            grad[..cfg.obs_dim].iter().any(|&v| v != 0.0),
+            "own observation matters"
+        );
         assert!(grad[cfg.obs_dim..].iter().all(|&v| v == 0.0), "{grad:?}");
     }
 }
@@ -93,7 +108,10 @@ impl ModuleVisitor for GradCheck<'_> {
     }
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         self.count += 1;
-        let norm = param.val().grad(self.grads).map(|g| g.abs().sum().into_scalar::<f32>());
+        let norm = param
+            .val()
+            .grad(self.grads)
+            .map(|g| g.abs().sum().into_scalar::<f32>());
         if !matches!(norm, Some(v) if v > 0.0) {
             self.zero.push(self.path.join("."));
         }
@@ -117,7 +135,12 @@ fn actor_loss_reaches_every_actor_parameter_through_the_channel() {
     let plan = CommPlan::groups(&groups, n);
     let loss = critic.q(o.clone(), actor.act(o, &plan)).mean().neg();
     let grads = loss.backward();
-    let mut check = GradCheck { grads: &grads, path: vec![], zero: vec![], count: 0 };
+    let mut check = GradCheck {
+        grads: &grads,
+        path: vec![],
+        zero: vec![],
+        count: 0,
+    };
     actor.visit(&mut check);
     assert!(check.count >= 9);
     assert!(check.zero.is_empty(), "no gradient for {:?}", check.zero);
@@ -131,7 +154,10 @@ fn valid_copy_computes_the_same_actions() {
     let mut r = rng(24);
     let obs = rand_vec(&mut r, N * cfg.obs_dim);
     let plan = CommPlan::groups(&[Group::from_members(vec![0, 2, 1])], N);
-    let a = to_vec(actor.act(tensor2(&obs, N, cfg.obs_dim, &cpu_device().autodiff()), &plan));
+    let a = to_vec(actor.act(
+        tensor2(&obs, N, cfg.obs_dim, &cpu_device().autodiff()),
+        &plan,
+    ));
     let b = to_vec(plain.act(tensor2(&obs, N, cfg.obs_dim, &cpu_device()), &plan));
     assert_eq!(a, b);
 }
@@ -144,7 +170,12 @@ fn attention_bce_matches_the_textbook_formula_and_trains_the_unit() {
     let att = Attention::new(&cfg, &dev);
     let mut r = rng(25);
     let n = 6;
-    let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &dev);
+    let h = tensor2(
+        &rand_vec(&mut r, n * cfg.thought_dim),
+        n,
+        cfg.thought_dim,
+        &dev,
+    );
     let labels: Vec<f32> = vec![0.0, 0.2, 0.5, 0.7, 1.0, 0.9];
     let y = tensor2(&labels, n, 1, &dev);
     let loss = att.bce_loss(h.clone(), y);

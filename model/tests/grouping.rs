@@ -8,8 +8,10 @@ fn g(members: &[usize]) -> Group {
 fn line_fields(n: usize) -> Vec<Vec<(usize, f32)>> {
     (0..n)
         .map(|i| {
-            let mut f: Vec<(usize, f32)> =
-                (0..n).filter(|&j| j != i).map(|j| (j, (i as f32 - j as f32).abs())).collect();
+            let mut f: Vec<(usize, f32)> = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| (j, (i as f32 - j as f32).abs()))
+                .collect();
             f.sort_by(|a, b| a.1.total_cmp(&b.1));
             f
         })
@@ -101,12 +103,19 @@ fn deterministic_and_independent_of_field_order() {
         f.reverse();
     }
     assert_eq!(groups_threshold(&probs, &fields, 3, 0.5), a);
-    assert!(a.iter().all(|g| g.len() <= 4 && g.members[0] == g.initiator));
+    assert!(
+        a.iter()
+            .all(|g| g.len() <= 4 && g.members[0] == g.initiator)
+    );
 }
 
 #[test]
 fn ignores_self_duplicates_out_of_range_and_nan() {
-    let fields = vec![vec![(0, 0.0), (1, f32::NAN), (7, 0.1), (2, 0.3), (2, 0.3)], vec![], vec![]];
+    let fields = vec![
+        vec![(0, 0.0), (1, f32::NAN), (7, 0.1), (2, 0.3), (2, 0.3)],
+        vec![],
+        vec![],
+    ];
     let groups = groups_threshold(&[1.0, 0.0, 0.0], &fields, 3, 0.5);
     assert_eq!(groups, vec![g(&[0, 2])]);
 }
@@ -116,12 +125,20 @@ fn no_group_across_teams() {
     // Two teams {0,1,2} and {3,4,5}: fields hold same-team agents only, as the world gives them.
     let team = |i: usize| i / 3;
     let fields: Vec<Vec<(usize, f32)>> = (0..6)
-        .map(|i| (0..6).filter(|&j| j != i && team(j) == team(i)).map(|j| (j, 1.0)).collect())
+        .map(|i| {
+            (0..6)
+                .filter(|&j| j != i && team(j) == team(i))
+                .map(|j| (j, 1.0))
+                .collect()
+        })
         .collect();
     let groups = groups_threshold(&[0.9, 0.0, 0.0, 0.9, 0.0, 0.0], &fields, 3, 0.5);
     assert_eq!(groups.len(), 2);
     for gr in &groups {
-        assert!(gr.members.iter().all(|&m| team(m) == team(gr.initiator)), "{gr:?}");
+        assert!(
+            gr.members.iter().all(|&m| team(m) == team(gr.initiator)),
+            "{gr:?}"
+        );
     }
 }
 

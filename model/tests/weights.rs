@@ -11,7 +11,15 @@ use burn::module::Module;
 use common::{rand_vec, rng, small_cfg};
 
 fn bits(t: &[atoc_model::NamedTensor]) -> Vec<(String, Vec<usize>, Vec<u32>)> {
-    t.iter().map(|t| (t.name.clone(), t.shape.clone(), t.data.iter().map(|v| v.to_bits()).collect())).collect()
+    t.iter()
+        .map(|t| {
+            (
+                t.name.clone(),
+                t.shape.clone(),
+                t.data.iter().map(|v| v.to_bits()).collect(),
+            )
+        })
+        .collect()
 }
 
 #[test]
@@ -20,12 +28,23 @@ fn names_are_module_paths_in_a_fixed_order() {
     let names: Vec<String> = export_named(&nets).into_iter().map(|t| t.name).collect();
     assert_eq!(names[0], "actor.encoder.l1.weight");
     assert_eq!(names[1], "actor.encoder.l1.bias");
-    for n in ["actor.channel.w_ih", "actor.policy.l3.bias", "critic.l1.weight", "attention.l2.bias"] {
+    for n in [
+        "actor.channel.w_ih",
+        "actor.policy.l3.bias",
+        "critic.l1.weight",
+        "attention.l2.bias",
+    ] {
         assert!(names.iter().any(|x| x == n), "{n} missing from {names:?}");
     }
     let again: Vec<String> = export_named(&nets).into_iter().map(|t| t.name).collect();
     assert_eq!(names, again);
-    let shape = |n: &str| export_named(&nets).into_iter().find(|t| t.name == n).unwrap().shape;
+    let shape = |n: &str| {
+        export_named(&nets)
+            .into_iter()
+            .find(|t| t.name == n)
+            .unwrap()
+            .shape
+    };
     assert_eq!(shape("actor.encoder.l1.weight"), vec![5, 12]);
     assert_eq!(shape("actor.channel.w_ih"), vec![2, 8, 16]);
 }
@@ -41,7 +60,10 @@ fn round_trip_is_bit_exact_and_acts_the_same() {
     let mut r = rng(2);
     let obs = tensor2(&rand_vec(&mut r, 6 * cfg.obs_dim), 6, cfg.obs_dim, &dev);
     let plan = CommPlan::groups(&[Group::from_members(vec![0, 3, 4])], 6);
-    assert_eq!(to_vec(src.actor.act(obs.clone(), &plan)), to_vec(dst.actor.act(obs, &plan)));
+    assert_eq!(
+        to_vec(src.actor.act(obs.clone(), &plan)),
+        to_vec(dst.actor.act(obs, &plan))
+    );
 }
 
 #[test]
@@ -63,19 +85,38 @@ fn missing_wrong_shape_and_unknown_tensors_are_named() {
     let good = export_named(&TeamNets::new(&cfg, &dev));
     let fresh = || TeamNets::new(&cfg, &dev);
 
-    let missing: Vec<_> = good.iter().filter(|t| t.name != "critic.l2.bias").cloned().collect();
+    let missing: Vec<_> = good
+        .iter()
+        .filter(|t| t.name != "critic.l2.bias")
+        .cloned()
+        .collect();
     let e = import_named(fresh(), &missing).unwrap_err();
-    assert!(matches!(&e, WeightsError::Missing { name } if name == "critic.l2.bias"), "{e}");
+    assert!(
+        matches!(&e, WeightsError::Missing { name } if name == "critic.l2.bias"),
+        "{e}"
+    );
 
     let mut wrong = good.clone();
-    let t = wrong.iter_mut().find(|t| t.name == "actor.policy.l1.weight").unwrap();
+    let t = wrong
+        .iter_mut()
+        .find(|t| t.name == "actor.policy.l1.weight")
+        .unwrap();
     t.shape = vec![8, 20];
     t.data = vec![0.0; 160];
     let msg = import_named(fresh(), &wrong).unwrap_err().to_string();
-    assert!(msg.contains("actor.policy.l1.weight") && msg.contains("[8, 20]") && msg.contains("[16, 10]"), "{msg}");
+    assert!(
+        msg.contains("actor.policy.l1.weight")
+            && msg.contains("[8, 20]")
+            && msg.contains("[16, 10]"),
+        "{msg}"
+    );
 
     let mut extra = good.clone();
-    extra.push(atoc_model::NamedTensor { name: "actor.extra".into(), shape: vec![1], data: vec![1.0] });
+    extra.push(atoc_model::NamedTensor {
+        name: "actor.extra".into(),
+        shape: vec![1],
+        data: vec![1.0],
+    });
     let e = import_named(fresh(), &extra).unwrap_err();
     assert!(e.to_string().contains("actor.extra"), "{e}");
 
@@ -107,7 +148,10 @@ fn safetensors_file_round_trip_and_prefix_split() {
     assert!(header.contains("\"actor.encoder.l1.weight\"") && header.contains("\"F32\""));
 
     let actor = import_named(ActorNet::new(&cfg, &dev), &strip_prefix(&loaded, "actor")).unwrap();
-    assert_eq!(export_named(&actor).len(), strip_prefix(&exported, "actor").len());
+    assert_eq!(
+        export_named(&actor).len(),
+        strip_prefix(&exported, "actor").len()
+    );
 }
 
 #[test]
@@ -115,5 +159,8 @@ fn corrupt_files_are_clear_errors() {
     let e = from_safetensors_bytes(b"not a safetensors file", "ckpt/bad.safetensors").unwrap_err();
     assert!(e.to_string().contains("ckpt/bad.safetensors"), "{e}");
     let e = load_safetensors("/nonexistent/atoc.safetensors").unwrap_err();
-    assert!(e.to_string().contains("/nonexistent/atoc.safetensors"), "{e}");
+    assert!(
+        e.to_string().contains("/nonexistent/atoc.safetensors"),
+        "{e}"
+    );
 }

@@ -31,5 +31,8 @@ pub fn rand_vec(rng: &mut StdRng, n: usize) -> Vec<f32> {
 pub fn max_abs_diff(a: Tensor<2>, b: Tensor<2>) -> f32 {
     let (a, b) = (to_vec(a), to_vec(b));
     assert_eq!(a.len(), b.len(), "compared tensors differ in size");
-    a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max)
+    a.iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f32::max)
 }
