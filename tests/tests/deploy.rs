@@ -533,6 +533,7 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
         m.last_learner
             .as_ref()
             .is_some_and(|l| l.updates >= 10 && l.per_actor.contains_key("a0"))
+            && m.last_actor.contains_key("a0")
             && !m.weights_seen.is_empty()
     });
     let team = m.team();
@@ -605,7 +606,10 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
             .all(|&v| v != FORGED_VERSION && v <= m.learner().version),
         "a forged reply got through: {answers:?}"
     );
-    let s0 = &m.last_actor["a0"];
+    let s0 = m
+        .last_actor
+        .get("a0")
+        .expect("a0's status through the router");
     assert!(
         s0.version_in_use <= m.learner().version,
         "a0 runs version {} the learner never made",
@@ -649,7 +653,8 @@ fn learner_and_actor_train_through_the_tls_router() {
             .is_some_and(|s| s.version_in_use >= 1)
     });
     // A client that does not trust the demo CA cannot connect.
-    let rt = tokio::runtime::Builder::new_current_thread()
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
         .enable_all()
         .build()
         .unwrap();
