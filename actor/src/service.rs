@@ -60,7 +60,7 @@ struct Links {
 
 impl Links {
     async fn open(cfg: &ActorConfig, teams: &[String]) -> Result<Self> {
-        let session = atoc_proto::open_session(&cfg.session).await.context("opening the actor's Zenoh session")?;
+        let session = atoc_proto::open_session(&cfg.session).await.with_context(|| cfg.session.open_hint("actor"))?;
         let (run, id) = (&cfg.run, &cfg.id);
         let mut exp = Vec::new();
         let mut dq = Vec::new();
@@ -98,7 +98,16 @@ struct Actor {
     last_metrics: BTreeMap<String, f64>,
     waiting: bool,
     last_status: Instant,
+    /// When this actor last saw its delivered count grow in the learner's status.
+    delivery_seen: Instant,
+    delivered: u64,
+    last_delivery_warning: Option<Instant>,
 }
+
+/// How long published experience may go unacknowledged while the learner is visible before the
+/// actor says so: what a router's access control denying this actor's puts looks like (Zenoh
+/// drops a denied put silently; the sender's `put` still succeeds).
+const DELIVERY_GRACE: Duration = Duration::from_secs(10);
 
 /// Runs an actor until `stop` is set.
 pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
@@ -141,6 +150,9 @@ impl Actor {
             last_metrics: BTreeMap::new(),
             waiting: false,
             last_status: Instant::now() - STATUS_EVERY,
+            delivery_seen: Instant::now(),
+            delivered: 0,
+            last_delivery_warning: None,
             cfg,
             rt,
             links,
@@ -166,6 +178,7 @@ impl Actor {
         }
         if let Some(s) = self.links.learner.drain(64).pop() {
             self.learner = Some((s.msg, Instant::now()));
+            self.check_delivery();
         }
         self.waiting = self.must_wait();
         if self.waiting {
@@ -194,6 +207,32 @@ impl Actor {
         }
         let inflight: u64 = self.inflight.iter().map(|&(_, n)| n).sum();
         s.allowed_steps != u64::MAX && s.env_steps + inflight + self.rollout.n_envs() as u64 > s.allowed_steps
+    }
+
+    /// Warns (at most every 30 s) when the learner is visible but none of this actor's recent
+    /// experience shows up in its counts.
+    fn check_delivery(&mut self) {
+        let Some((s, _)) = &self.learner else { return };
+        let got = s.per_actor.get(&self.cfg.id).map_or(0, |c| c.batches);
+        if got != self.delivered || self.summary.batches == 0 {
+            self.delivered = got;
+            self.delivery_seen = Instant::now();
+            return;
+        }
+        let quiet = self.delivery_seen.elapsed();
+        let recently_warned = self.last_delivery_warning.is_some_and(|t| t.elapsed() < Duration::from_secs(30));
+        if quiet > DELIVERY_GRACE && !self.waiting && !recently_warned {
+            tracing::warn!(
+                "experience from actor {} on {} is not reaching the learner ({} batches sent, the learner has counted {got} \
+                 and none for {:.0} s although its status arrives): a router's access control may deny this actor's put \
+                 (check the router's access_control rules for this user), or the learner rejects it (see its log)",
+                self.cfg.id,
+                keys::experience(&self.cfg.run, &self.team_names[0], &self.cfg.id),
+                self.summary.batches,
+                quiet.as_secs_f64()
+            );
+            self.last_delivery_warning = Some(Instant::now());
+        }
     }
 
     fn apply_weights(&mut self, w: Weights) {

@@ -142,7 +142,14 @@ where
         .y_label_area_size(60)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    chart.configure_mesh().x_desc(xlabel).label_style(("sans-serif", 14)).draw().map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc(xlabel)
+        .x_labels(6)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     chart
         .draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 1, BLUE.mix(0.25).filled())))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;

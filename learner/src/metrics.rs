@@ -41,10 +41,11 @@ pub struct IntervalLine {
     pub updates_per_s: f64,
     pub agent_steps_per_s: f64,
     pub buffer_fill: u64,
-    pub critic_loss: f64,
-    pub actor_loss: f64,
-    pub attention_loss: f64,
-    pub q_mean: f64,
+    /// `null` when the interval had no update (or, for attention, no ΔQ batch): no value, not 0.
+    pub critic_loss: Option<f64>,
+    pub actor_loss: Option<f64>,
+    pub attention_loss: Option<f64>,
+    pub q_mean: Option<f64>,
     pub policy_lag: f64,
     pub rejected: u64,
     /// Share of loop time spent outside updates (decode, replay, publishing).

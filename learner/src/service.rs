@@ -84,7 +84,7 @@ struct Links {
 
 impl Links {
     async fn open(cfg: &LearnerConfig) -> Result<Self> {
-        let session = atoc_proto::open_session(&cfg.session).await.context("opening the learner's Zenoh session")?;
+        let session = atoc_proto::open_session(&cfg.session).await.with_context(|| cfg.session.open_hint("learner"))?;
         let run = &cfg.run;
         let exp = MessageQueue::subscribe(&session, &keys::experience_all(run), EXP_QUEUE).await?;
         let dq = MessageQueue::subscribe(&session, &keys::dq_all(run), SMALL_QUEUE).await?;
@@ -482,10 +482,10 @@ impl Learner {
             updates_per_s: iv.updates as f64 / secs,
             agent_steps_per_s: iv.agent_steps as f64 / secs,
             buffer_fill: self.replays[0].fill().0,
-            critic_loss: iv.critic / n,
-            actor_loss: iv.actor / n,
-            attention_loss: iv.attention / iv.attention_n.max(1) as f64,
-            q_mean: iv.q / n,
+            critic_loss: (iv.updates > 0).then(|| iv.critic / n),
+            actor_loss: (iv.updates > 0).then(|| iv.actor / n),
+            attention_loss: (iv.attention_n > 0).then(|| iv.attention / iv.attention_n as f64),
+            q_mean: (iv.updates > 0).then(|| iv.q / n),
             policy_lag: iv.lag_sum / iv.lag_n.max(1) as f64,
             rejected,
             overhead_share: overhead_share(secs, iv.update_time, iv.idle_time),

@@ -89,6 +89,24 @@ impl SessionOptions {
         }
     }
 
+    /// Context for an error opening a session as `role`. With credentials set it says that a
+    /// refused user looks exactly like an unreachable router (Zenoh reports both as a timeout).
+    pub fn open_hint(&self, role: &str) -> String {
+        let mut m = format!(
+            "opening the {role}'s Zenoh session ({} mode, connect {:?}, listen {:?})",
+            self.mode.as_str(),
+            self.connect,
+            self.listen
+        );
+        if let Some(user) = &self.user {
+            m += &format!(
+                "; the router may have refused user {user:?}: a wrong or missing password looks the same as an \
+                 unreachable router, so check --user/--password-file"
+            );
+        }
+        m
+    }
+
     /// The Zenoh configuration these options describe.
     pub fn to_config(&self) -> Result<zenoh::Config, ProtoError> {
         let mut config = match &self.config_file {
