@@ -600,6 +600,11 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
         !answers.is_empty(),
         "the learner's weights queryable should answer"
     );
+    // The monitor's last status may be a few ms older than what the queryable answered.
+    let newest = answers.iter().copied().filter(|&v| v != FORGED_VERSION).max().unwrap_or(0);
+    m.until(LONG, "a learner status as new as the queried weights", &logs, |m| {
+        m.learner().version >= newest
+    });
     assert!(
         answers
             .iter()
