@@ -18,20 +18,20 @@ fn learner_and_two_actors_train_checkpoint_and_resume() {
     let a0 = run.actor("a0");
     let a1 = run.actor("a1");
     let mut w = Watch::new(&run);
-    w.until(LONG, "updates from both actors' data, attention trained, new weights in use", &[&learner, &a0, &a1], |w| {
-        let (Some(l), Some(s0), Some(s1)) = (&w.last_learner, w.last_actor.get("a0"), w.last_actor.get("a1")) else {
-            return false;
-        };
-        l.updates >= 60
-            && l.attention_updates >= 2
-            && l.version >= 4
-            && l.per_actor.get("a0").is_some_and(|c| c.batches >= 5)
-            && l.per_actor.get("a1").is_some_and(|c| c.batches >= 5)
-            && s0.version_in_use + 3 >= l.version
-            && s1.version_in_use + 3 >= l.version
-            && s0.version_in_use >= 2
-            && s1.version_in_use >= 2
-            && w.weights_seen.len() == 2
+    w.until(LONG, "updates from both actors' data, attention trained, two weight versions seen", &[&learner, &a0, &a1], |w| {
+        w.last_learner.as_ref().is_some_and(|l| {
+            l.updates >= 60
+                && l.attention_updates >= 2
+                && l.version >= 4
+                && l.per_actor.get("a0").is_some_and(|c| c.batches >= 5)
+                && l.per_actor.get("a1").is_some_and(|c| c.batches >= 5)
+        }) && w.weights_seen.len() == 2
+    });
+    // Both actors then act with weights at least as new as those published by now (actors report
+    // once a second while the learner may publish tens of versions a second, so "equal" is no test).
+    let v0 = w.learner().version;
+    w.until(LONG, "both actors to use weights published after training started", &[&learner, &a0, &a1], |w| {
+        ["a0", "a1"].iter().all(|a| w.last_actor.get(*a).is_some_and(|s| s.version_in_use >= v0))
     });
     let l = w.learner().clone();
     // Nothing lost: every batch each actor sent so far is accounted for, in order.
