@@ -20,6 +20,8 @@ pub struct MetricStats {
 }
 
 /// Plays `episodes` test games and returns each finished episode.
+// The arguments are the independent knobs of a test game; a struct would only rename them.
+#[allow(clippy::too_many_arguments)]
 pub fn play(
     scenario: &ScenarioConfig,
     policies: Vec<TeamPolicy>,

@@ -187,7 +187,7 @@ impl Rollout {
             (Method::CommNet, _) => CommPlan::commnet(segments()),
             (Method::BiCNet, _) => CommPlan::bicnet(segments(), e * n),
             (Method::Atoc, true) => {
-                if (0..e).any(|env| self.t[env] % self.settings.comm_period == 0) {
+                if (0..e).any(|env| self.t[env].is_multiple_of(self.settings.comm_period)) {
                     self.regroup(team, h, n, mode);
                 }
                 let global: Vec<Group> = (0..e)
@@ -201,7 +201,7 @@ impl Rollout {
     fn regroup(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) {
         let probs = to_vec(self.policies[team].nets.attention.probs(h.clone()));
         for env in 0..self.n_envs() {
-            if self.t[env] % self.settings.comm_period != 0 {
+            if !self.t[env].is_multiple_of(self.settings.comm_period) {
                 continue;
             }
             let p = &probs[env * n..(env + 1) * n];

@@ -24,6 +24,8 @@ pub struct PlotArgs {
 
 /// Named series of (x, y) points.
 type Series = BTreeMap<String, Vec<(f64, f64)>>;
+/// One panel: series name, its points, the x-axis label.
+type Panel<'a> = (&'a String, &'a Vec<(f64, f64)>, &'static str);
 
 pub fn run(a: PlotArgs) -> Result<()> {
     anyhow::ensure!(a.window >= 1, "--window 0 is invalid: must be >= 1");
@@ -113,7 +115,7 @@ fn register_font(explicit: Option<&Path>) -> Result<()> {
 }
 
 fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Result<()> {
-    let panels: Vec<(&String, &Vec<(f64, f64)>, &str)> = episodes
+    let panels: Vec<Panel> = episodes
         .iter()
         .map(|(k, v)| (k, v, "episodes"))
         .chain(learner.iter().filter(|(_, v)| !v.is_empty()).map(|(k, v)| (k, v, "updates")))

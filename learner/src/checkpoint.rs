@@ -67,7 +67,7 @@ fn write_team(dir: &Path, t: &TeamTrainer) -> Result<()> {
     t.opt_actor.save(p("opt_actor"))?;
     t.opt_critic.save(p("opt_critic"))?;
     t.opt_attention.save(p("opt_attention"))?;
-    atoc_model::save_safetensors(&dir.join(format!("{}.safetensors", t.team)), &t.export())?;
+    atoc_model::save_safetensors(dir.join(format!("{}.safetensors", t.team)), &t.export())?;
     Ok(())
 }
 

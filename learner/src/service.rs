@@ -164,7 +164,6 @@ struct Learner {
     updates_at_publish: u64,
     last_status: Instant,
     last_checkpoint: Instant,
-    last_checkpoint_path: Option<PathBuf>,
     episodes_seen: BTreeMap<String, u64>,
 }
 
@@ -228,7 +227,6 @@ impl Learner {
             updates_at_publish: 0,
             last_status: now,
             last_checkpoint: now,
-            last_checkpoint_path: None,
             episodes_seen: BTreeMap::new(),
         })
     }
@@ -507,7 +505,6 @@ impl Learner {
         };
         let path = checkpoint::write(&self.cfg.run_dir.join("checkpoints"), &state, &self.trainers)?;
         self.last_checkpoint = Instant::now();
-        self.last_checkpoint_path = Some(path.clone());
         Ok(path)
     }
 }
