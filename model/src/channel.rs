@@ -12,8 +12,7 @@
 //! the first axis is the forward direction, 1 the backward one.
 
 use burn::module::{Module, Param};
-use burn::tensor::activation::{sigmoid, tanh};
-use burn::tensor::{Device, Distribution, Int, Tensor};
+use burn::tensor::{Device, Distribution, Int, Tensor, activation};
 
 #[derive(Module, Debug)]
 pub struct Channel {
@@ -61,15 +60,18 @@ impl Channel {
             if let Some((h_prev, _)) = &state {
                 z = z + h_prev.clone().matmul(w_hh.clone());
             }
-            let s = sigmoid(z.clone());
-            let i = s.clone().narrow(2, 0, h);
-            let f = s.clone().narrow(2, h, h);
-            let o = s.narrow(2, 3 * h, h);
-            let cand = tanh(z.narrow(2, 2 * h, h));
+            // Each non-linearity only on its own gates: they are the channel's main cost after
+            // the matmuls.
+            let o = sigmoid(z.clone().narrow(2, 3 * h, h));
+            let cand = tanh(z.clone().narrow(2, 2 * h, h));
             let c = match state {
-                Some((_, c_prev)) => f * c_prev + i * cand,
-                // Zero initial state: the forget term vanishes.
-                None => i * cand,
+                Some((_, c_prev)) => {
+                    let i_f = sigmoid(z.narrow(2, 0, 2 * h));
+                    let (i, f) = (i_f.clone().narrow(2, 0, h), i_f.narrow(2, h, h));
+                    f * c_prev + i * cand
+                }
+                // Zero initial state: the forget term vanishes, so f is never needed.
+                None => sigmoid(z.narrow(2, 0, h)) * cand,
             };
             let h_t = o * tanh(c.clone());
             outputs.push(h_t.clone());
@@ -92,6 +94,32 @@ impl Channel {
         let bwd = out.narrow(0, n, n).select(0, rev_idx);
         Tensor::cat(vec![fwd, bwd], 1).reshape([n, 2 * h])
     }
+}
+
+/// Pre-activations beyond this magnitude saturate the gates exactly in f32 (σ(±44) rounds to 0
+/// or 1); clamping keeps `exp` finite, so no `inf · 0` can turn a gradient into NaN.
+const GATE_CLAMP: f64 = 44.0;
+
+/// Below this many elements burn's own activations are faster: their per-element cost loses to
+/// the per-op overhead of the five ops the composed form takes.
+const COMPOSED_MIN_ELEMENTS: usize = 4096;
+
+/// `σ(x) = 1 / (1 + e^{-x})`. burn-flex evaluates `sigmoid` and `tanh` with scalar libm calls
+/// (≈ 8 and ≈ 20 ns per element on the development machine, and again in the backward pass);
+/// on the learner's batches `exp` plus vectorised arithmetic is 2–5× faster.
+fn sigmoid<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if x.shape().num_elements() < COMPOSED_MIN_ELEMENTS {
+        return activation::sigmoid(x);
+    }
+    (x.neg().clamp(-GATE_CLAMP, GATE_CLAMP).exp() + 1.0).recip()
+}
+
+/// `tanh(x) = 2σ(2x) − 1`, for the same reason as [`sigmoid`].
+fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if x.shape().num_elements() < COMPOSED_MIN_ELEMENTS {
+        return activation::tanh(x);
+    }
+    sigmoid(x.mul_scalar(2.0)).mul_scalar(2.0) - 1.0
 }
 
 /// Index tensors of one wave, built once per plan and device.
