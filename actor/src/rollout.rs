@@ -134,8 +134,12 @@ impl Rollout {
         self.world.n_envs()
     }
 
-    /// Steps every env once.
+    /// Steps every env once (on the compute pool, where burn's parallel matmuls run best).
     pub fn step(&mut self, mode: Mode) -> anyhow::Result<RolloutOutput> {
+        atoc_model::on_compute_pool(|| self.step_here(mode))
+    }
+
+    fn step_here(&mut self, mode: Mode) -> anyhow::Result<RolloutOutput> {
         let n_teams = self.policies.len();
         let mut obs_before = Vec::with_capacity(n_teams);
         let mut taken = Vec::with_capacity(n_teams);

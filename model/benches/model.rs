@@ -2,7 +2,8 @@
 //! actor-loss forward+backward.
 
 use atoc_model::{
-    ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, tensor2, to_vec,
+    ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, on_compute_pool, tensor2,
+    to_vec,
 };
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
@@ -34,13 +35,16 @@ fn infer_50(c: &mut Criterion) {
     let obs = rand_vec(&mut rng, 50 * OBS);
     let plan = CommPlan::groups(&groups_of_four(12, 0), 50);
     c.bench_function("model/infer_50", |b| {
+        // On the compute pool, as the actor runs it (the hop onto the pool is part of the time).
         b.iter(|| {
-            let o = tensor2(&obs, 50, OBS, &dev);
-            let h = actor.thoughts(o);
-            let p = to_vec(attention.probs(h.clone()));
-            let h_tilde = actor.integrate(h.clone(), &plan);
-            let a = to_vec(actor.policy(h, h_tilde));
-            black_box((p, a))
+            on_compute_pool(|| {
+                let o = tensor2(&obs, 50, OBS, &dev);
+                let h = actor.thoughts(o);
+                let p = to_vec(attention.probs(h.clone()));
+                let h_tilde = actor.integrate(h.clone(), &plan);
+                let a = to_vec(actor.policy(h, h_tilde));
+                black_box((p, a))
+            })
         })
     });
 }
@@ -57,16 +61,18 @@ fn fwd_bwd_2560(c: &mut Criterion) {
     let plan = CommPlan::groups(&groups_of_four(160, 0), n);
     c.bench_function("model/fwd_bwd_2560", |b| {
         b.iter(|| {
-            let o = tensor2(&obs, n, OBS, &dev);
-            let loss = critic.q(o.clone(), actor.act(o, &plan)).mean().neg();
-            let grads = loss.backward();
-            let g = actor
-                .channel
-                .w_hh
-                .val()
-                .grad(&grads)
-                .expect("channel gradient");
-            black_box(to_vec(g.sum()))
+            on_compute_pool(|| {
+                let o = tensor2(&obs, n, OBS, &dev);
+                let loss = critic.q(o.clone(), actor.act(o, &plan)).mean().neg();
+                let grads = loss.backward();
+                let g = actor
+                    .channel
+                    .w_hh
+                    .val()
+                    .grad(&grads)
+                    .expect("channel gradient");
+                black_box(to_vec(g.sum()))
+            })
         })
     });
 }

@@ -1,10 +1,29 @@
 //! Devices and the few conversions between plain arrays and tensors that callers need.
 
+use std::sync::OnceLock;
+
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 /// The pure-Rust CPU backend (burn `flex`); add `.autodiff()` for training.
 pub fn cpu_device() -> Device {
     Device::flex()
+}
+
+/// Runs `f` on a worker thread of the process's compute pool (rayon, one thread per core, or
+/// `RAYON_NUM_THREADS`), so that burn-flex's parallel matmuls inside `f` split across that pool
+/// with the caller as one of its workers. Called from an ordinary thread, each parallel matmul
+/// would instead hand its work to the global pool and put the caller to sleep until it is done:
+/// on the 2-core development machine a `[2560, 512] × [512, 256]` product then takes ≈ 1.3× as
+/// long. Nested calls run `f` in place.
+pub fn on_compute_pool<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    static POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("atoc-compute-{i}"))
+            .build()
+            .expect("starting the compute thread pool")
+    })
+    .install(f)
 }
 
 /// The first CUDA GPU (feature `cuda`).

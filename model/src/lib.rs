@@ -17,7 +17,7 @@ pub use config::{ConfigError, Method, ModelConfig, UnknownMethod};
 pub use delta_q::delta_q;
 #[cfg(feature = "cuda")]
 pub use device::cuda_device;
-pub use device::{cpu_device, tensor2, to_vec};
+pub use device::{cpu_device, on_compute_pool, tensor2, to_vec};
 pub use grouping::{Group, comm_matrix, communicating, form_groups, groups_threshold};
 pub use nets::{ActorNet, Attention, Critic, Encoder, PolicyHead, TeamNets};
 pub use plan::{CommPlan, GroupPlan, MeanPlan, PlanError};
