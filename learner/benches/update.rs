@@ -27,6 +27,8 @@ fn joint_steps(rng: &mut StdRng) -> Vec<JointStep> {
 }
 
 fn bench(c: &mut Criterion) {
+    // As the learner process does at start (learner::run).
+    atoc_learner::allocator::keep_freed_memory();
     let mut rng = StdRng::seed_from_u64(1);
     let steps = joint_steps(&mut rng);
     let refs: Vec<&JointStep> = steps.iter().collect();

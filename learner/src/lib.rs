@@ -1,6 +1,7 @@
 //! The learner: replay of joint steps, the ATOC/DDPG updates, attention training on ΔQ, weight
 //! publishing, checkpoints and metrics, as one process that talks to actors only through Zenoh.
 
+pub mod allocator;
 pub mod batch;
 pub mod checkpoint;
 pub mod ingest;

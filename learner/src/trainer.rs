@@ -5,7 +5,7 @@
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::relu;
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use atoc_model::{ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, TeamNets, tensor2};
@@ -97,15 +97,45 @@ impl TeamTrainer {
     /// One learner update on a sampled minibatch: each non-empty phase does a critic TD step and an
     /// actor step, then the targets move by `τ`.
     pub fn update(&mut self, batch: &PhaseBatches) -> UpdateStats {
-        let mut stats = UpdateStats::default();
+        atoc_model::on_compute_pool(|| self.update_here(batch))
+    }
+
+    fn update_here(&mut self, batch: &PhaseBatches) -> UpdateStats {
+        let mut phases = Vec::with_capacity(2);
         if batch.solo.rows > 0 {
-            let (c, a, q) = self.phase(&batch.solo, &CommPlan::none());
-            stats.add(c, a, q);
+            phases.push((&batch.solo, CommPlan::none()));
         }
         if batch.comm.rows > 0 {
-            let plan = self.comm_plan(&batch.comm);
-            let (c, a, q) = self.phase(&batch.comm, &plan);
-            stats.add(c, a, q);
+            phases.push((&batch.comm, self.comm_plan(&batch.comm)));
+        }
+        let mut stats = UpdateStats::default();
+        let ys = self.td_targets(&phases);
+        let lr_c = self.hyper.lr_critic;
+        let lr_a = self.hyper.lr_actor;
+        let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
+        let inputs: Vec<_> = phases.iter().map(|(sb, _)| (tensor2(&sb.obs, sb.rows, o, &self.ad), tensor2(&sb.actions, sb.rows, d, &self.ad))).collect();
+        match (phases.as_slice(), ys.as_slice(), inputs.as_slice()) {
+            ([(_, plan)], [y], [(obs, act)]) => {
+                let (c, q) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs, act, y);
+                let a = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, obs, plan);
+                stats.add(c, a, q);
+            }
+            ([(_, plan1), (_, plan2)], [y1, y2], [(obs1, act1), (obs2, act2)]) => {
+                let (c1, q1) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs1, act1, y1);
+                // Phase 1's actor step reads the critic as phase 1 left it; phase 2's critic step
+                // starts from that same critic and does not involve the actor. So the two are
+                // independent and run side by side: each fills the other's single-threaded
+                // stretches (element-wise ops, autodiff bookkeeping) with matmul work.
+                let frozen = self.critic.clone();
+                let (a1, (c2, q2)) = rayon::join(
+                    || actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &frozen, obs1, plan1),
+                    || critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs2, act2, y2),
+                );
+                let a2 = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, obs2, plan2);
+                stats.add(c1, a1, q1);
+                stats.add(c2, a2, q2);
+            }
+            _ => {}
         }
         self.target_actor = soft_update(self.target_actor.clone(), &self.actor, self.hyper.tau);
         self.target_critic = soft_update(self.target_critic.clone(), &self.critic, self.hyper.tau);
@@ -121,33 +151,27 @@ impl TeamTrainer {
         }
     }
 
-    /// Returns (critic loss, actor loss, mean Q).
-    fn phase(&mut self, sb: &SubBatch, plan: &CommPlan) -> (f64, f64, f64) {
-        let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
-        // TD target on the plain device: y = r + γ·(1-terminal)·Q'(o', μ'(o')) with the same groups.
-        let next = tensor2(&sb.next_obs, sb.rows, o, &self.dev);
+    /// Every phase's TD target `y = r + γ·(1-terminal)·Q'(o', μ'(o'))` (with the phase's groups),
+    /// as constants of the autodiff graph. The target networks only move after both phases, so
+    /// the phases' targets are computed together, side by side.
+    fn td_targets(&self, phases: &[(&SubBatch, CommPlan)]) -> Vec<Tensor<2>> {
+        let one = |(sb, plan): &(&SubBatch, CommPlan)| self.td_target(sb, plan);
+        match phases {
+            [a, b] => {
+                let (ya, yb) = rayon::join(|| one(a), || one(b));
+                vec![ya, yb]
+            }
+            _ => phases.iter().map(one).collect(),
+        }
+    }
+
+    fn td_target(&self, sb: &SubBatch, plan: &CommPlan) -> Tensor<2> {
+        let next = tensor2(&sb.next_obs, sb.rows, self.cfg.obs_dim, &self.dev);
         let a_next = self.target_actor.act(next.clone(), plan);
         let q_next = self.target_critic.q(next, a_next);
         let r = tensor2(&sb.rewards, sb.rows, 1, &self.dev);
         let not_done = tensor2(&sb.not_done, sb.rows, 1, &self.dev);
-        let y = (r + q_next.mul(not_done).mul_scalar(self.hyper.gamma)).autodiff();
-
-        let obs = tensor2(&sb.obs, sb.rows, o, &self.ad);
-        let act = tensor2(&sb.actions, sb.rows, d, &self.ad);
-        let q = self.critic.q(obs.clone(), act);
-        let q_mean = q.clone().mean().into_scalar::<f32>() as f64;
-        let critic_loss = (q - y).square().mean();
-        let critic_loss_v = critic_loss.clone().into_scalar::<f32>() as f64;
-        let grads = GradientsParams::from_grads(critic_loss.backward(), &self.critic);
-        self.critic = self.opt_critic.step(self.hyper.lr_critic, self.critic.clone(), grads);
-
-        // Policy gradient through μ_II, the channel and μ_I of every member: maximise Q(o, μ(o)).
-        let a = self.actor.act(obs.clone(), plan);
-        let actor_loss = self.critic.q(obs, a).mean().neg();
-        let actor_loss_v = actor_loss.clone().into_scalar::<f32>() as f64;
-        let grads = GradientsParams::from_grads(actor_loss.backward(), &self.actor);
-        self.actor = self.opt_actor.step(self.hyper.lr_actor, self.actor.clone(), grads);
-        (critic_loss_v, actor_loss_v, q_mean)
+        (r + q_next.mul(not_done).mul_scalar(self.hyper.gamma)).autodiff()
     }
 
     /// One attention step on an episode's initiator thoughts and raw ΔQ: labels are ΔQ min-max
@@ -183,6 +207,30 @@ impl TeamTrainer {
     pub fn hyper(&self) -> &Hyper {
         &self.hyper
     }
+}
+
+/// One critic Adam step on the TD error; returns (loss, mean Q).
+fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, obs: &Tensor<2>, act: &Tensor<2>, y: &Tensor<2>) -> (f64, f64) {
+    let q = critic.q(obs.clone(), act.clone());
+    let q_mean = q.clone().mean().into_scalar::<f32>() as f64;
+    let loss = (q - y.clone()).square().mean();
+    let loss_v = loss.clone().into_scalar::<f32>() as f64;
+    let grads = GradientsParams::from_grads(loss.backward(), &*critic);
+    *critic = opt.step(lr, critic.clone(), grads);
+    (loss_v, q_mean)
+}
+
+/// One actor Adam step maximising `Q(o, μ(o))`, the policy gradient through μ_II, the channel and
+/// μ_I of every group member; returns the loss. The critic is used as a frozen copy: its weight
+/// gradients would be discarded, and skipping them saves about a tenth of an update's
+/// multiply-adds.
+fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: &Critic, obs: &Tensor<2>, plan: &CommPlan) -> f64 {
+    let a = actor.act(obs.clone(), plan);
+    let loss = critic.clone().no_grad().q(obs.clone(), a).mean().neg();
+    let loss_v = loss.clone().into_scalar::<f32>() as f64;
+    let grads = GradientsParams::from_grads(loss.backward(), &*actor);
+    *actor = opt.step(lr, actor.clone(), grads);
+    loss_v
 }
 
 /// Min-max normalisation to [0, 1]; a constant input maps to 0.5 (no information either way).
