@@ -101,37 +101,27 @@ impl TeamTrainer {
     }
 
     fn update_here(&mut self, batch: &PhaseBatches) -> UpdateStats {
-        let mut phases = Vec::with_capacity(2);
-        if batch.solo.rows > 0 {
-            phases.push((&batch.solo, CommPlan::none()));
-        }
-        if batch.comm.rows > 0 {
-            phases.push((&batch.comm, self.comm_plan(&batch.comm)));
-        }
+        let phases = self.phases(batch);
+        let (lr_c, lr_a) = (self.hyper.lr_critic, self.hyper.lr_actor);
         let mut stats = UpdateStats::default();
-        let ys = self.td_targets(&phases);
-        let lr_c = self.hyper.lr_critic;
-        let lr_a = self.hyper.lr_actor;
-        let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
-        let inputs: Vec<_> = phases.iter().map(|(sb, _)| (tensor2(&sb.obs, sb.rows, o, &self.ad), tensor2(&sb.actions, sb.rows, d, &self.ad))).collect();
-        match (phases.as_slice(), ys.as_slice(), inputs.as_slice()) {
-            ([(_, plan)], [y], [(obs, act)]) => {
-                let (c, q) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs, act, y);
-                let a = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, obs, plan);
+        match phases.as_slice() {
+            [p] => {
+                let (c, q) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p);
+                let a = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, p);
                 stats.add(c, a, q);
             }
-            ([(_, plan1), (_, plan2)], [y1, y2], [(obs1, act1), (obs2, act2)]) => {
-                let (c1, q1) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs1, act1, y1);
+            [p1, p2] => {
+                let (c1, q1) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p1);
                 // Phase 1's actor step reads the critic as phase 1 left it; phase 2's critic step
                 // starts from that same critic and does not involve the actor. So the two are
                 // independent and run side by side: each fills the other's single-threaded
                 // stretches (element-wise ops, autodiff bookkeeping) with matmul work.
                 let frozen = self.critic.clone();
                 let (a1, (c2, q2)) = rayon::join(
-                    || actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &frozen, obs1, plan1),
-                    || critic_step(&mut self.critic, &mut self.opt_critic, lr_c, obs2, act2, y2),
+                    || actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &frozen, p1),
+                    || critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p2),
                 );
-                let a2 = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, obs2, plan2);
+                let a2 = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, p2);
                 stats.add(c1, a1, q1);
                 stats.add(c2, a2, q2);
             }
@@ -142,6 +132,37 @@ impl TeamTrainer {
         stats
     }
 
+    /// The non-empty phases of a minibatch, in the paper's order (alone, then communicating),
+    /// with their TD targets. The target networks only move after both phases, so both targets
+    /// are computed first, side by side.
+    fn phases(&self, batch: &PhaseBatches) -> Vec<Phase> {
+        let solo = (batch.solo.rows > 0).then(|| (&batch.solo, CommPlan::none()));
+        let comm = (batch.comm.rows > 0).then(|| (&batch.comm, self.comm_plan(&batch.comm)));
+        match (solo, comm) {
+            (Some(a), Some(b)) => {
+                let (pa, pb) = rayon::join(|| self.phase(a), || self.phase(b));
+                vec![pa, pb]
+            }
+            (a, b) => a.or(b).map(|p| self.phase(p)).into_iter().collect(),
+        }
+    }
+
+    fn phase(&self, (sb, plan): (&SubBatch, CommPlan)) -> Phase {
+        let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
+        // y = r + γ·(1-terminal)·Q'(o', μ'(o')) with the same groups, a constant of the graph.
+        let next = tensor2(&sb.next_obs, sb.rows, o, &self.dev);
+        let a_next = self.target_actor.act(next.clone(), &plan);
+        let q_next = self.target_critic.q(next, a_next);
+        let r = tensor2(&sb.rewards, sb.rows, 1, &self.dev);
+        let not_done = tensor2(&sb.not_done, sb.rows, 1, &self.dev);
+        Phase {
+            y: (r + q_next.mul(not_done).mul_scalar(self.hyper.gamma)).autodiff(),
+            obs: tensor2(&sb.obs, sb.rows, o, &self.ad),
+            act: tensor2(&sb.actions, sb.rows, d, &self.ad),
+            plan,
+        }
+    }
+
     fn comm_plan(&self, sb: &SubBatch) -> CommPlan {
         match self.method {
             Method::Atoc => CommPlan::groups(&sb.groups, sb.rows),
@@ -149,29 +170,6 @@ impl TeamTrainer {
             Method::BiCNet => CommPlan::bicnet(sb.segments.clone(), sb.rows),
             Method::Ddpg => CommPlan::none(),
         }
-    }
-
-    /// Every phase's TD target `y = r + γ·(1-terminal)·Q'(o', μ'(o'))` (with the phase's groups),
-    /// as constants of the autodiff graph. The target networks only move after both phases, so
-    /// the phases' targets are computed together, side by side.
-    fn td_targets(&self, phases: &[(&SubBatch, CommPlan)]) -> Vec<Tensor<2>> {
-        let one = |(sb, plan): &(&SubBatch, CommPlan)| self.td_target(sb, plan);
-        match phases {
-            [a, b] => {
-                let (ya, yb) = rayon::join(|| one(a), || one(b));
-                vec![ya, yb]
-            }
-            _ => phases.iter().map(one).collect(),
-        }
-    }
-
-    fn td_target(&self, sb: &SubBatch, plan: &CommPlan) -> Tensor<2> {
-        let next = tensor2(&sb.next_obs, sb.rows, self.cfg.obs_dim, &self.dev);
-        let a_next = self.target_actor.act(next.clone(), plan);
-        let q_next = self.target_critic.q(next, a_next);
-        let r = tensor2(&sb.rewards, sb.rows, 1, &self.dev);
-        let not_done = tensor2(&sb.not_done, sb.rows, 1, &self.dev);
-        (r + q_next.mul(not_done).mul_scalar(self.hyper.gamma)).autodiff()
     }
 
     /// One attention step on an episode's initiator thoughts and raw ΔQ: labels are ΔQ min-max
@@ -209,24 +207,32 @@ impl TeamTrainer {
     }
 }
 
+/// One phase's minibatch on the autodiff device, with its TD targets and communication plan.
+struct Phase {
+    obs: Tensor<2>,
+    act: Tensor<2>,
+    y: Tensor<2>,
+    plan: CommPlan,
+}
+
 /// One critic Adam step on the TD error; returns (loss, mean Q).
-fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, obs: &Tensor<2>, act: &Tensor<2>, y: &Tensor<2>) -> (f64, f64) {
-    let q = critic.q(obs.clone(), act.clone());
+fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, p: &Phase) -> (f64, f64) {
+    let q = critic.q(p.obs.clone(), p.act.clone());
     let q_mean = q.clone().mean().into_scalar::<f32>() as f64;
-    let loss = (q - y.clone()).square().mean();
+    let loss = (q - p.y.clone()).square().mean();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
     let grads = GradientsParams::from_grads(loss.backward(), &*critic);
     *critic = opt.step(lr, critic.clone(), grads);
     (loss_v, q_mean)
 }
 
-/// One actor Adam step maximising `Q(o, μ(o))`, the policy gradient through μ_II, the channel and
-/// μ_I of every group member; returns the loss. The critic is used as a frozen copy: its weight
-/// gradients would be discarded, and skipping them saves about a tenth of an update's
+/// One actor Adam step maximising `Q(o, μ(o))`: the policy gradient through μ_II, the channel and
+/// μ_I of every group member; returns the loss. The critic enters as a frozen copy: its weight
+/// gradients would be thrown away, and skipping them saves about a tenth of an update's
 /// multiply-adds.
-fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: &Critic, obs: &Tensor<2>, plan: &CommPlan) -> f64 {
-    let a = actor.act(obs.clone(), plan);
-    let loss = critic.clone().no_grad().q(obs.clone(), a).mean().neg();
+fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: &Critic, p: &Phase) -> f64 {
+    let a = actor.act(p.obs.clone(), &p.plan);
+    let loss = critic.clone().no_grad().q(p.obs.clone(), a).mean().neg();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
     let grads = GradientsParams::from_grads(loss.backward(), &*actor);
     *actor = opt.step(lr, actor.clone(), grads);
