@@ -62,6 +62,7 @@ pub struct RunConfig {
     pub run_dir: Option<PathBuf>,
     /// `atoc`, `ddpg`, `commnet` or `bicnet`.
     pub method: String,
+    /// Master seed: network initialisation, and each actor's envs and noise (derived per actor).
     pub seed: u64,
     /// Actor processes `atoc train` starts.
     pub actors: usize,
@@ -181,6 +182,7 @@ pub struct ConfigArgs {
     /// Run directory (default runs/<run>).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
+    /// Master seed: network initialisation, and each actor's envs and noise (derived per actor).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Envs stepped together by each actor.
