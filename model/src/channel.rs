@@ -96,8 +96,9 @@ impl Channel {
     }
 }
 
-/// Pre-activations beyond this magnitude saturate the gates exactly in f32 (σ(±44) rounds to 0
-/// or 1); clamping keeps `exp` finite, so no `inf · 0` can turn a gradient into NaN.
+/// Beyond this magnitude σ is within 1e-19 of 0 or 1 (and its slope smaller still), so clamping
+/// there changes nothing measurable, while it keeps `exp` finite: no `inf · 0` can turn a
+/// gradient into NaN.
 const GATE_CLAMP: f64 = 44.0;
 
 /// Below this many elements burn's own activations are faster: their per-element cost loses to
