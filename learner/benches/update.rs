@@ -1,6 +1,11 @@
 //! `learner/update_2560`: one full learner update at B = 2560 agent samples (navigation sizes:
 //! obs 32, act 2), 640 of them in 160 groups of 4 through the channel, the rest acting alone —
 //! both phases (critic TD step and actor step each), soft targets, Adam.
+//!
+//! `learner/update_n50_overlapping`: the same update on a minibatch shaped like a real N=50
+//! navigation run's: 52 joint steps of 50 agents, initiators drawn with p = 0.45 (where the
+//! attention unit sits early in training), each taking its 3 nearest agents, so groups overlap
+//! and the channel runs several waves.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
@@ -9,7 +14,7 @@ use rand::{Rng, SeedableRng};
 use atoc_learner::batch::split;
 use atoc_learner::replay::JointStep;
 use atoc_learner::{Hyper, TeamTrainer};
-use atoc_model::{Group, Method, ModelConfig};
+use atoc_model::{CommPlan, Group, Method, ModelConfig, form_groups};
 
 const AGENTS: usize = 64;
 const STEPS: usize = 40; // 40 joint steps x 64 agents = 2560 rows
@@ -26,6 +31,33 @@ fn joint_steps(rng: &mut StdRng) -> Vec<JointStep> {
         .collect()
 }
 
+/// Groups as an actor forms them: agents uniform in the arena, field = the 3 nearest others.
+fn overlapping_groups(rng: &mut StdRng, n: usize, p: f32) -> Vec<Group> {
+    let pos: Vec<(f32, f32)> = (0..n).map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))).collect();
+    let fields: Vec<Vec<(usize, f32)>> = (0..n)
+        .map(|i| {
+            let mut d: Vec<(usize, f32)> =
+                (0..n).filter(|&j| j != i).map(|j| (j, (pos[i].0 - pos[j].0).hypot(pos[i].1 - pos[j].1))).collect();
+            d.sort_by(|a, b| a.1.total_cmp(&b.1));
+            d.truncate(3);
+            d
+        })
+        .collect();
+    let probs = vec![p; n];
+    let initiators: Vec<bool> = (0..n).map(|_| rng.random::<f32>() < p).collect();
+    form_groups(&probs, &initiators, &fields, 3)
+}
+
+fn n50_steps(rng: &mut StdRng) -> Vec<JointStep> {
+    (0..52)
+        .map(|_| {
+            let groups = overlapping_groups(rng, 50, 0.45);
+            let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
+            JointStep { obs: v(50 * OBS), actions: v(50 * 2), rewards: v(50), next_obs: v(50 * OBS), terminal: false, groups }
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
     // As the learner process does at start (learner::run).
     atoc_learner::allocator::keep_freed_memory();
@@ -38,6 +70,21 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("learner");
     g.sample_size(20).measurement_time(std::time::Duration::from_secs(15));
     g.bench_function("update_2560", |b| b.iter(|| t.update(&batch)));
+
+    let steps = n50_steps(&mut rng);
+    let refs: Vec<&JointStep> = steps.iter().collect();
+    let batch = split(&refs, Method::Atoc, 50, OBS, 2);
+    if let CommPlan::Groups(plan) = CommPlan::groups(&batch.comm.groups, batch.comm.rows) {
+        let slots: usize = batch.comm.groups.iter().map(|g| g.members.len()).sum();
+        eprintln!(
+            "n50_overlapping: {} rows, {} communicating, {} groups, {slots} group slots, {} waves",
+            batch.solo.rows + batch.comm.rows,
+            batch.comm.rows,
+            batch.comm.groups.len(),
+            plan.n_waves()
+        );
+    }
+    g.bench_function("update_n50_overlapping", |b| b.iter(|| t.update(&batch)));
     g.finish();
 }
 
