@@ -63,8 +63,23 @@ pub fn summarise(episodes: &[FinishedEpisode]) -> BTreeMap<String, MetricStats> 
         .collect()
 }
 
-/// The same test games with uniformly random actions: the floor any learning must beat.
+/// A policy that needs no networks: the floors of the paper's tables.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Baseline {
+    /// Uniform actions in [-1, 1]²: what any learning must beat.
+    Random,
+    /// Zero actions: agents keep their start (on navigation N=50 this alone occupies ~31 % of
+    /// the landmarks, so it is the table's real floor for that metric).
+    StayStill,
+}
+
+/// The same test games with uniformly random actions.
 pub fn play_random(scenario: &ScenarioConfig, episodes: usize, seed: u64) -> Result<Vec<FinishedEpisode>> {
+    play_baseline(scenario, Baseline::Random, episodes, seed)
+}
+
+/// The same test games (same world seed as [`play`]) under a network-free baseline policy.
+pub fn play_baseline(scenario: &ScenarioConfig, baseline: Baseline, episodes: usize, seed: u64) -> Result<Vec<FinishedEpisode>> {
     use rand::{Rng, SeedableRng};
     anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
     let mut world = atoc_world::VecWorld::new(scenario, episodes, seed)?;
@@ -72,7 +87,13 @@ pub fn play_random(scenario: &ScenarioConfig, episodes: usize, seed: u64) -> Res
     let sizes: Vec<usize> = world.teams().iter().map(|t| episodes * t.n_agents * t.act_dim).collect();
     let mut done = Vec::with_capacity(episodes);
     while done.len() < episodes {
-        let actions: Vec<Vec<f32>> = sizes.iter().map(|&n| (0..n).map(|_| rng.random_range(-1.0..=1.0)).collect()).collect();
+        let actions: Vec<Vec<f32>> = sizes
+            .iter()
+            .map(|&n| match baseline {
+                Baseline::Random => (0..n).map(|_| rng.random_range(-1.0..=1.0)).collect(),
+                Baseline::StayStill => vec![0.0; n],
+            })
+            .collect();
         for (env, es) in world.step(&actions)?.envs.into_iter().enumerate() {
             if let Some(summary) = es.finished {
                 let teams = summary.returns.len();
@@ -82,4 +103,50 @@ pub fn play_random(scenario: &ScenarioConfig, episodes: usize, seed: u64) -> Res
     }
     done.truncate(episodes);
     Ok(done)
+}
+
+/// Mean of `a − b` per metric over games paired by env (the same start state), with the
+/// half-width of its 95 % confidence interval (Student's t, n − 1 degrees of freedom).
+pub fn paired_differences(a: &[FinishedEpisode], b: &[FinishedEpisode]) -> BTreeMap<String, (f64, f64)> {
+    let by_env = |eps: &[FinishedEpisode]| {
+        let mut v: Vec<FinishedEpisode> = eps.to_vec();
+        v.sort_by_key(|e| e.env);
+        v
+    };
+    let (a, b) = (by_env(a), by_env(b));
+    let mut cols: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for (x, y) in a.iter().zip(&b) {
+        debug_assert_eq!(x.env, y.env);
+        let (sx, sy) = (summarise(std::slice::from_ref(x)), summarise(std::slice::from_ref(y)));
+        for (k, v) in &sx {
+            if let Some(w) = sy.get(k) {
+                cols.entry(k.clone()).or_default().push(v.mean - w.mean);
+            }
+        }
+    }
+    cols.into_iter()
+        .map(|(k, d)| {
+            let n = d.len() as f64;
+            let mean = d.iter().sum::<f64>() / n;
+            let var = if d.len() > 1 { d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { f64::NAN };
+            (k, (mean, t_975(d.len().saturating_sub(1)) * (var / n).sqrt()))
+        })
+        .collect()
+}
+
+/// The 97.5 % quantile of Student's t with `df` degrees of freedom: exact to 30, then the value
+/// at the low end of each range (never narrower than the truth).
+fn t_975(df: usize) -> f64 {
+    const T: [f64; 30] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
+        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+    ];
+    match df {
+        0 => f64::NAN,
+        1..=30 => T[df - 1],
+        31..=40 => 2.042,
+        41..=60 => 2.021,
+        61..=120 => 2.000,
+        _ => 1.980,
+    }
 }

@@ -10,6 +10,6 @@ pub mod settings;
 
 pub use rollout::{Mode, Rollout, TeamPolicy};
 pub use service::{ActorConfig, ActorSummary, run};
-pub use settings::ActorSettings;
+pub use settings::{ActorSettings, InitiatorRule};
 /// The world crate, so the CLI can build scenarios without depending on it directly.
 pub use atoc_world as world;

@@ -3,9 +3,9 @@
 //! ΔQ of every group each step (the paper's Algorithm 1), and the finished `(O, A, R, O', C)`
 //! steps ready to publish.
 
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 
 use atoc_model::{CommPlan, Group, Method, ModelConfig, TeamNets, form_groups, tensor2, to_vec};
 use atoc_world::{EpisodeSummary, ScenarioConfig, VecWorld};
@@ -209,11 +209,7 @@ impl Rollout {
                 continue;
             }
             let p = &probs[env * n..(env + 1) * n];
-            let initiators: Vec<bool> = if mode == Mode::Train && self.settings.sample_initiators {
-                p.iter().map(|&pi| self.rng.random::<f32>() < pi).collect()
-            } else {
-                p.iter().map(|&pi| pi >= self.settings.threshold).collect()
-            };
+            let initiators = self.settings.initiators(p, mode == Mode::Train, &mut self.rng);
             let fields: Vec<Vec<(usize, f32)>> = self
                 .world
                 .fields(env, team)
@@ -224,31 +220,20 @@ impl Rollout {
         }
     }
 
-    /// ΔQ of every group in force (noise-free, member rows only), stored with the initiator's thought.
+    /// ΔQ of every group in force (the model's definition, noise-free), stored with the
+    /// initiator's thought.
     fn record_delta_q(&mut self, team: usize, n: usize, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>) {
-        let mut rows: Vec<usize> = Vec::new();
-        let mut spans = Vec::new(); // (env, group index, start in rows)
-        for (env, gs) in self.groups[team].iter().enumerate() {
-            for (gi, g) in gs.iter().enumerate() {
-                spans.push((env, gi, rows.len()));
-                rows.extend(g.members.iter().map(|&m| env * n + m));
-            }
-        }
-        if rows.is_empty() {
+        let global: Vec<Group> = (0..self.n_envs())
+            .flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n)))
+            .collect();
+        if global.is_empty() {
             return;
         }
-        let idx = Tensor::<1, Int>::from_data(TensorData::new(rows.iter().map(|&r| r as i64).collect::<Vec<_>>(), [rows.len()]), &self.dev);
-        let nets = &self.policies[team].nets;
-        let (o, hm, htm) = (obs.clone().select(0, idx.clone()), h.clone().select(0, idx.clone()), h_tilde.clone().select(0, idx));
-        let q_comm = nets.critic.q(o.clone(), nets.actor.policy(hm.clone(), htm));
-        let q_alone = nets.critic.q(o, nets.actor.policy(hm.clone(), hm));
-        let diff = to_vec(q_comm - q_alone);
+        let dq = atoc_model::delta_q_given(&self.policies[team].nets, obs, h, h_tilde, &global);
         let h_rows = to_vec(h.clone());
         let d = self.policies[team].cfg.thought_dim;
-        for (env, gi, start) in spans {
-            let g = &self.groups[team][env][gi];
-            let dq = diff[start..start + g.members.len()].iter().sum::<f32>() / g.members.len() as f32;
-            let row = env * n + g.initiator;
+        for (g, dq) in global.iter().zip(dq) {
+            let (env, row) = (g.initiator / n, g.initiator);
             let acc = &mut self.dq[team][env];
             acc.thoughts.extend_from_slice(&h_rows[row * d..(row + 1) * d]);
             acc.delta_q.push(dq);

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use tokio::runtime::Runtime;
 
-use atoc_model::{Method, ModelConfig, TeamNets};
+use atoc_model::{Method, ModelConfig, TeamNets, team_seed};
 use atoc_proto::zenoh::Session;
 use atoc_proto::zenoh::liveliness::LivelinessToken;
 use atoc_proto::zenoh::pubsub::Publisher;
@@ -127,11 +127,11 @@ impl Actor {
     fn new(cfg: ActorConfig) -> Result<Self> {
         cfg.scenario.validate()?;
         let dev = atoc_model::cpu_device();
-        dev.seed(cfg.seed);
         let policies: Vec<TeamPolicy> = cfg
             .models
             .iter()
-            .map(|m| TeamPolicy { nets: TeamNets::new(m, &dev), cfg: m.clone(), version: 0 })
+            .enumerate()
+            .map(|(i, m)| TeamPolicy { nets: TeamNets::new(m, team_seed(cfg.seed, i), &dev), cfg: m.clone(), version: 0 })
             .collect();
         let rollout = Rollout::new(&cfg.scenario, policies, cfg.method, true, cfg.settings.clone(), cfg.seed, dev)?;
         let team_names: Vec<String> = rollout.world.teams().iter().map(|t| t.name.clone()).collect();

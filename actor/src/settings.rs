@@ -1,6 +1,20 @@
 //! Rollout settings; defaults are the paper's (T = 15, m = 3, OU θ 0.15 σ 0.2).
 
+use rand::Rng;
 use serde::{Deserialize, Serialize};
+
+/// How an agent's attention probability `p` decides whether it initiates a group.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitiatorRule {
+    /// `p >= threshold` in training and evaluation alike; training flips each decision with
+    /// probability `flip_prob` to explore it. The path used at test time is the one trained.
+    #[default]
+    Threshold,
+    /// Training draws Bernoulli(p), evaluation still thresholds: the two disagree whenever p sits
+    /// near the threshold (kept to compare against, not as a default).
+    Bernoulli,
+}
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -11,12 +25,12 @@ pub struct ActorSettings {
     pub comm_period: usize,
     /// `m`: collaborators an initiator may pick.
     pub max_collaborators: usize,
-    /// Attention probability at or above which an agent initiates (evaluation, and training when
-    /// `sample_initiators` is off).
+    /// Attention probability at or above which an agent initiates.
     pub threshold: f32,
-    /// During training, draw initiators from Bernoulli(p) instead of thresholding (exploration of
-    /// the communication decision).
-    pub sample_initiators: bool,
+    /// The initiator rule in training (evaluation always thresholds).
+    pub initiator_rule: InitiatorRule,
+    /// `threshold` rule, training only: chance that an agent's decision is flipped (exploration).
+    pub flip_prob: f32,
     pub ou_theta: f32,
     pub ou_sigma: f32,
     /// Env steps per published experience batch.
@@ -30,7 +44,8 @@ impl Default for ActorSettings {
             comm_period: 15,
             max_collaborators: 3,
             threshold: 0.5,
-            sample_initiators: true,
+            initiator_rule: InitiatorRule::Threshold,
+            flip_prob: 0.1,
             ou_theta: 0.15,
             ou_sigma: 0.2,
             chunk_steps: 25,
@@ -62,6 +77,9 @@ impl ActorSettings {
         if !(0.0..=1.0).contains(&self.threshold) {
             return bad("threshold", self.threshold.to_string(), "must be in [0, 1]");
         }
+        if !(0.0..=1.0).contains(&self.flip_prob) {
+            return bad("flip_prob", self.flip_prob.to_string(), "must be in [0, 1]");
+        }
         if !(self.ou_theta.is_finite() && (0.0..=1.0).contains(&self.ou_theta)) {
             return bad("ou_theta", self.ou_theta.to_string(), "must be in [0, 1]");
         }
@@ -72,6 +90,21 @@ impl ActorSettings {
             return bad("chunk_steps", self.chunk_steps.to_string(), "must be in 1..=1024 (proto::MAX_STEPS_PER_BATCH)");
         }
         Ok(())
+    }
+}
+
+impl ActorSettings {
+    /// Which agents initiate, given their attention probabilities: `p >= threshold`, the same in
+    /// training and evaluation; in training each decision is flipped with `flip_prob` (or, with
+    /// the `bernoulli` rule, drawn from Bernoulli(p)).
+    pub fn initiators(&self, probs: &[f32], training: bool, rng: &mut impl Rng) -> Vec<bool> {
+        match (training, self.initiator_rule) {
+            (false, _) => probs.iter().map(|&p| p >= self.threshold).collect(),
+            (true, InitiatorRule::Threshold) => {
+                probs.iter().map(|&p| (p >= self.threshold) ^ (rng.random::<f32>() < self.flip_prob)).collect()
+            }
+            (true, InitiatorRule::Bernoulli) => probs.iter().map(|&p| rng.random::<f32>() < p).collect(),
+        }
     }
 }
 
@@ -87,5 +120,35 @@ mod tests {
         assert!(e.to_string().contains("1..=100000"), "{e}");
         let e = ActorSettings { threshold: f32::NAN, ..Default::default() }.validate().unwrap_err();
         assert_eq!(e.field, "threshold");
+        let e = ActorSettings { flip_prob: 1.5, ..Default::default() }.validate().unwrap_err();
+        assert_eq!(e.field, "flip_prob");
+    }
+
+    fn rng() -> rand::rngs::StdRng {
+        rand::SeedableRng::seed_from_u64(4)
+    }
+
+    #[test]
+    fn training_and_evaluation_use_the_same_rule_without_flips() {
+        // p just under the threshold everywhere: the case where Bernoulli training communicated
+        // almost always and thresholded evaluation never.
+        let probs = vec![0.44f32; 1000];
+        let s = ActorSettings { flip_prob: 0.0, ..Default::default() };
+        assert_eq!(s.initiators(&probs, true, &mut rng()), s.initiators(&probs, false, &mut rng()));
+        assert!(s.initiators(&probs, true, &mut rng()).iter().all(|&i| !i));
+        let mixed: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
+        assert_eq!(s.initiators(&mixed, true, &mut rng()), s.initiators(&mixed, false, &mut rng()));
+    }
+
+    #[test]
+    fn flips_happen_at_their_rate_and_only_in_training() {
+        let probs = vec![0.9f32; 10_000];
+        let s = ActorSettings::default();
+        let on = s.initiators(&probs, true, &mut rng()).iter().filter(|&&i| i).count();
+        assert!((8_800..=9_200).contains(&on), "flip_prob 0.1 left {on} of 10000 initiating");
+        assert!(s.initiators(&probs, false, &mut rng()).iter().all(|&i| i));
+        let b = ActorSettings { initiator_rule: InitiatorRule::Bernoulli, ..Default::default() };
+        let on = b.initiators(&vec![0.44f32; 10_000], true, &mut rng()).iter().filter(|&&i| i).count();
+        assert!((4_100..=4_700).contains(&on), "bernoulli(0.44) gave {on} of 10000");
     }
 }

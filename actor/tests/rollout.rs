@@ -24,13 +24,12 @@ fn policy(obs_dim: usize, seed: u64) -> TeamPolicy {
         ..ModelConfig::new(obs_dim, 2)
     };
     let dev = atoc_model::cpu_device();
-    dev.seed(seed);
-    TeamPolicy { nets: TeamNets::new(&cfg, &dev), cfg, version: 0 }
+    TeamPolicy { nets: TeamNets::new(&cfg, seed, &dev), cfg, version: 0 }
 }
 
 fn settings() -> ActorSettings {
     // Everyone initiates: p >= 0 always holds, so groups are certain to form.
-    ActorSettings { envs: 3, comm_period: 4, threshold: 0.0, sample_initiators: false, ..ActorSettings::default() }
+    ActorSettings { envs: 3, comm_period: 4, threshold: 0.0, flip_prob: 0.0, ..ActorSettings::default() }
 }
 
 fn rollout(method: Method) -> Rollout {
@@ -106,4 +105,29 @@ fn test_games_are_deterministic_and_comm_off_changes_the_policy() {
     assert_ne!(a["mean_reward"], off["mean_reward"], "communication changes the actions");
     let rnd = summarise(&play_random(&s, 5, 77).unwrap());
     assert!(rnd.contains_key("collisions") && rnd["return"].mean.is_finite());
+}
+
+#[test]
+fn training_forms_the_groups_evaluation_forms_when_nothing_is_flipped() {
+    // A threshold in the middle of the untrained attention's range: some agents initiate, some not.
+    // Under the old rule (Bernoulli(p) in training) the two modes disagreed on most agents.
+    let s = scenario();
+    let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
+    let groups_at_start = |mode: Mode| {
+        let probe = ActorSettings { threshold: 0.0, flip_prob: 0.0, ..settings() };
+        let mut r = Rollout::new(&s, vec![policy(obs_dim, 4)], Method::Atoc, true, probe, 9, atoc_model::cpu_device()).unwrap();
+        let median = {
+            let h = r.policies[0].nets.actor.thoughts(atoc_model::tensor2(r.world.obs(0, 0), 8, obs_dim, &atoc_model::cpu_device()));
+            let mut p = atoc_model::to_vec(r.policies[0].nets.attention.probs(h));
+            p.sort_by(f32::total_cmp);
+            p[4]
+        };
+        let cfg = ActorSettings { threshold: median, flip_prob: 0.0, ..settings() };
+        r = Rollout::new(&s, vec![policy(obs_dim, 4)], Method::Atoc, true, cfg, 9, atoc_model::cpu_device()).unwrap();
+        r.step(mode).unwrap().steps.into_iter().map(|s| s.groups).collect::<Vec<_>>()
+    };
+    let (train, eval) = (groups_at_start(Mode::Train), groups_at_start(Mode::Eval));
+    assert!(train.iter().any(|g| !g.is_empty()), "some agents initiate");
+    assert!(train.iter().all(|g| g.len() < 8), "not every agent initiates");
+    assert_eq!(train, eval, "one initiator rule in training and evaluation");
 }

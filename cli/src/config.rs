@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use atoc_actor::ActorSettings;
 use atoc_actor::world::{ScenarioConfig, VecWorld};
 use atoc_learner::{LearnerSettings, TeamSpec};
-use atoc_model::{Method, ModelConfig};
+use atoc_model::{LoneRule, Method, ModelConfig};
 
 /// Network sizes shared by every team (the scenario fixes observation and action sizes).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -22,6 +22,8 @@ pub struct NetSizes {
     pub critic_hidden: [usize; 2],
     pub attention_hidden: usize,
     pub lstm_hidden: usize,
+    /// `h̃` of agents in no group: `channel` (a group of one) or `identity` (`h̃ = h`).
+    pub lone: LoneRule,
 }
 
 impl Default for NetSizes {
@@ -34,6 +36,7 @@ impl Default for NetSizes {
             critic_hidden: m.critic_hidden,
             attention_hidden: m.attention_hidden,
             lstm_hidden: m.lstm_hidden,
+            lone: m.lone,
         }
     }
 }
@@ -49,6 +52,7 @@ impl NetSizes {
             critic_hidden: self.critic_hidden,
             attention_hidden: self.attention_hidden,
             lstm_hidden: self.lstm_hidden,
+            lone: self.lone,
         }
     }
 }
@@ -108,7 +112,7 @@ impl RunConfig {
         c.actor.envs = 4;
         c.learner.batch_rows = 512;
         c.learner.warmup_episodes = 8;
-        c.learner.replay_capacity = 200_000;
+        c.learner.replay_capacity = 20_000;
         c.learner.updates_per_step = 0.5;
         c.learner.hyper.tau = 0.01;
         c.learner.checkpoint_every_s = 60.0;

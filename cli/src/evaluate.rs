@@ -5,8 +5,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use atoc_actor::eval::{MetricStats, play, play_random, summarise};
-use atoc_actor::{ActorSettings, TeamPolicy};
+use atoc_actor::TeamPolicy;
+use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_baseline, summarise};
+use atoc_actor::rollout::FinishedEpisode;
 use atoc_model::TeamNets;
 
 use crate::config::{ConfigArgs, RunConfig, with_agents};
@@ -22,9 +23,18 @@ pub struct EvalArgs {
     /// Switch communication off at test time ("ATOC w/o comm").
     #[arg(long)]
     pub no_comm: bool,
-    /// trained (the checkpoint), untrained (fresh networks) or random (uniform actions).
-    #[arg(long, default_value = "trained")]
-    pub policy: String,
+    /// trained (the checkpoint), untrained (fresh networks), random (uniform actions) or still
+    /// (zero actions: the floor of every table).
+    #[arg(long, value_enum, default_value_t = PolicyKind::Trained)]
+    pub policy: PolicyKind,
+    /// Play the same games with communication on and off and print each metric's paired
+    /// difference (on − off) with its 95 % confidence interval.
+    #[arg(long, conflicts_with_all = ["no_comm", "against"])]
+    pub paired: bool,
+    /// Play the same games with a second checkpoint and print the paired difference
+    /// (--checkpoint − --against) with its 95 % confidence interval.
+    #[arg(long)]
+    pub against: Option<PathBuf>,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
     pub eval_seed: u64,
@@ -37,10 +47,58 @@ pub struct EvalArgs {
     pub config: ConfigArgs,
 }
 
+/// What plays the test games.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyKind {
+    Trained,
+    Untrained,
+    Random,
+    Still,
+}
+
 pub fn run(a: EvalArgs) -> Result<()> {
     anyhow::ensure!((1..=10_000).contains(&a.episodes), "--episodes {} is invalid: must be in 1..=10000", a.episodes);
     let ckpt = a.checkpoint.as_deref().map(resolve_checkpoint).transpose()?;
-    let mut cfg = match &ckpt {
+    if a.policy == PolicyKind::Trained && ckpt.is_none() {
+        bail!("--policy trained needs --checkpoint");
+    }
+    let cfg = eval_config(&a, ckpt.as_deref())?;
+    let episodes = games(&a, &cfg, ckpt.as_deref(), !a.no_comm)?;
+    let table = summarise(&episodes);
+    print_table(&cfg, &a, ckpt.as_deref(), &table);
+    let mut json: serde_json::Map<String, serde_json::Value> =
+        table.iter().map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std}))).collect();
+    let other = if a.paired {
+        Some(("communication off", games(&a, &cfg, ckpt.as_deref(), false)?))
+    } else if let Some(b) = &a.against {
+        let b_ckpt = resolve_checkpoint(b)?;
+        let b_cfg = eval_config(&a, Some(&b_ckpt))?;
+        anyhow::ensure!(
+            b_cfg.scenario == cfg.scenario,
+            "--against {}: its scenario differs from --checkpoint's, the games would not be the same",
+            b.display()
+        );
+        Some(("--against", games(&a, &b_cfg, Some(&b_ckpt), !a.no_comm)?))
+    } else {
+        None
+    };
+    if let Some((label, b)) = other {
+        let diff = paired_differences(&episodes, &b);
+        print_paired(label, &diff);
+        json.insert(
+            "paired_difference".into(),
+            diff.iter().map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h}))).collect(),
+        );
+    }
+    if let Some(p) = &a.json {
+        std::fs::write(p, serde_json::to_string_pretty(&json)?).with_context(|| format!("writing {}", p.display()))?;
+    }
+    Ok(())
+}
+
+/// The checkpoint's own run config (or the command line's, without one), with `--agents` applied.
+fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
+    let mut cfg = match ckpt {
         Some(dir) => run_config_of(dir)?,
         None => a.config.resolve()?,
     };
@@ -48,27 +106,29 @@ pub fn run(a: EvalArgs) -> Result<()> {
         cfg.scenario = with_agents(&cfg.scenario, n);
         cfg.scenario.validate()?;
     }
-    let method = cfg.method()?;
+    Ok(cfg)
+}
+
+/// The test games of `a.policy`, the same worlds (`--eval-seed`) whatever plays them.
+fn games(a: &EvalArgs, cfg: &RunConfig, ckpt: Option<&Path>, comm: bool) -> Result<Vec<FinishedEpisode>> {
     let dev = atoc_model::cpu_device();
-    let settings = ActorSettings { ..cfg.actor.clone() };
-    let episodes = match a.policy.as_str() {
-        "random" => play_random(&cfg.scenario, a.episodes, a.eval_seed)?,
-        "trained" | "untrained" => {
-            let policies = load_policies(&cfg, ckpt.as_deref().filter(|_| a.policy == "trained"), &dev)?;
-            if a.policy == "trained" && ckpt.is_none() {
-                bail!("--policy trained needs --checkpoint");
-            }
-            play(&cfg.scenario, policies, method, !a.no_comm, settings, a.episodes, a.eval_seed, dev)?
+    match a.policy {
+        PolicyKind::Random => play_baseline(&cfg.scenario, Baseline::Random, a.episodes, a.eval_seed),
+        PolicyKind::Still => play_baseline(&cfg.scenario, Baseline::StayStill, a.episodes, a.eval_seed),
+        PolicyKind::Trained | PolicyKind::Untrained => {
+            let policies = load_policies(cfg, ckpt.filter(|_| a.policy == PolicyKind::Trained), &dev)?;
+            play(&cfg.scenario, policies, cfg.method()?, comm, cfg.actor.clone(), a.episodes, a.eval_seed, dev)
         }
-        other => bail!("--policy {other:?} is unknown: expected trained, untrained or random"),
-    };
-    let table = summarise(&episodes);
-    print_table(&cfg, &a, ckpt.as_deref(), &table);
-    if let Some(p) = &a.json {
-        let v: serde_json::Value = table.iter().map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std}))).collect();
-        std::fs::write(p, serde_json::to_string_pretty(&v)?).with_context(|| format!("writing {}", p.display()))?;
     }
-    Ok(())
+}
+
+fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64)>) {
+    println!("paired difference over the same games (this − {label}), mean ± 95 % CI half-width");
+    println!("{:<22} {:>12} {:>10}  {}", "metric", "difference", "± ci95", "");
+    for (k, (m, h)) in diff {
+        let verdict = if (m - h) > 0.0 || (m + h) < 0.0 { "excludes 0" } else { "" };
+        println!("{k:<22} {m:>12.4} {h:>10.4}  {verdict}");
+    }
 }
 
 /// A run directory means its newest checkpoint.
@@ -86,11 +146,11 @@ pub fn run_config_of(dir: &Path) -> Result<RunConfig> {
 }
 
 pub fn load_policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::Device) -> Result<Vec<TeamPolicy>> {
-    dev.seed(cfg.seed);
     cfg.teams()?
         .into_iter()
-        .map(|t| {
-            let mut nets = TeamNets::new(&t.model, dev);
+        .enumerate()
+        .map(|(i, t)| {
+            let mut nets = TeamNets::new(&t.model, atoc_model::team_seed(cfg.seed, i), dev);
             if let Some(dir) = ckpt {
                 let file = dir.join(format!("{}.safetensors", t.name));
                 let tensors = atoc_model::load_safetensors(&file).with_context(|| format!("loading {}", file.display()))?;
@@ -102,9 +162,9 @@ pub fn load_policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::D
 }
 
 fn print_table(cfg: &RunConfig, a: &EvalArgs, ckpt: Option<&Path>, table: &std::collections::BTreeMap<String, MetricStats>) {
-    let what = match (a.policy.as_str(), ckpt) {
-        ("trained", Some(c)) => format!("{} from {}", cfg.method, c.display()),
-        (p, _) => format!("{p} policy"),
+    let what = match (a.policy, ckpt) {
+        (PolicyKind::Trained, Some(c)) => format!("{} from {}", cfg.method, c.display()),
+        (p, _) => format!("{} policy", format!("{p:?}").to_lowercase()),
     };
     let comm = if a.no_comm { " (communication off)" } else { "" };
     println!("{} test games of {} ({} agents), {what}{comm}, seed {}", a.episodes, cfg.scenario.name(), agents(cfg), a.eval_seed);

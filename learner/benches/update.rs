@@ -66,7 +66,7 @@ fn bench(c: &mut Criterion) {
     let refs: Vec<&JointStep> = steps.iter().collect();
     let batch = split(&refs, Method::Atoc, AGENTS, OBS, 2);
     let dev = atoc_model::cpu_device();
-    let mut t = TeamTrainer::new("agents", Method::Atoc, ModelConfig::new(OBS, 2), Hyper::default(), &dev);
+    let mut t = TeamTrainer::new("agents", Method::Atoc, ModelConfig::new(OBS, 2), Hyper::default(), 1, &dev);
     let mut g = c.benchmark_group("learner");
     g.sample_size(20).measurement_time(std::time::Duration::from_secs(15));
     g.bench_function("update_2560", |b| b.iter(|| t.update(&batch)));

@@ -15,4 +15,4 @@ pub mod trainer;
 
 pub use service::{LearnerConfig, LearnerSummary, TeamSpec, run};
 pub use settings::LearnerSettings;
-pub use trainer::{Hyper, TeamTrainer};
+pub use trainer::{AttentionLabels, AttentionStats, Hyper, TeamTrainer};

@@ -1,5 +1,6 @@
 //! `<run>/metrics.jsonl`: one JSON object per line, `"kind": "episode"` for each finished
-//! actor-episode and `"kind": "interval"` for periodic learner statistics. Lines are flushed as
+//! actor-episode, `"kind": "delta_q"` for each ΔQ batch the attention unit trained on, and
+//! `"kind": "interval"` for periodic learner statistics. Lines are flushed as
 //! written so a crash loses at most the line being written.
 
 use std::fs::{File, OpenOptions};
@@ -27,6 +28,25 @@ pub struct EpisodeLine<'a> {
     pub ret: f64,
     pub comm_rate: f64,
     pub metrics: &'a std::collections::BTreeMap<String, f64>,
+}
+
+/// One ΔQ batch (one actor-episode of initiators) as the attention unit saw it.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeltaQLine<'a> {
+    pub kind: &'static str,
+    pub time_s: f64,
+    pub updates: u64,
+    pub actor: &'a str,
+    pub team: &'a str,
+    pub episode: u64,
+    pub samples: usize,
+    pub dq_mean: f64,
+    pub dq_std: f64,
+    /// Share of initiators whose group's ΔQ was > 0.
+    pub dq_positive: f64,
+    /// The attention's AUC for "ΔQ > 0" on this batch before training on it (`null`: one class).
+    pub auc_before: Option<f64>,
+    pub attention_loss: f64,
 }
 
 /// Learner statistics over the last interval.

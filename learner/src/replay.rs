@@ -17,7 +17,8 @@ pub struct JointStep {
     pub groups: Vec<Group>,
 }
 
-/// Ring buffer of joint steps whose capacity is counted in agent transitions, as the paper counts it.
+/// Ring buffer of joint steps; capacity counts joint steps, as the paper's replay counts its joint
+/// `(O, A, R, O', C)` tuples (10^5 by default: ≈ 1.4 GB at N = 50, see docs/performance.md).
 pub struct Replay {
     n_agents: usize,
     capacity_steps: usize,
@@ -27,9 +28,9 @@ pub struct Replay {
 }
 
 impl Replay {
-    /// `capacity_agent_transitions` is rounded down to whole joint steps (at least one).
-    pub fn new(n_agents: usize, capacity_agent_transitions: usize) -> Self {
-        let capacity_steps = (capacity_agent_transitions / n_agents.max(1)).max(1);
+    /// Room for `capacity_steps` joint steps (at least one).
+    pub fn new(n_agents: usize, capacity_steps: usize) -> Self {
+        let capacity_steps = capacity_steps.max(1);
         Self { n_agents, capacity_steps, steps: Vec::new(), next: 0, inserted: 0 }
     }
 
@@ -95,8 +96,8 @@ mod tests {
     }
 
     #[test]
-    fn capacity_counts_agent_transitions_and_overwrites_oldest() {
-        let mut r = Replay::new(10, 35); // 3 joint steps of 10 agents
+    fn capacity_counts_joint_steps_and_overwrites_oldest() {
+        let mut r = Replay::new(10, 3);
         for t in 0..5 {
             r.push(step(t as f32, 10));
         }
@@ -110,7 +111,7 @@ mod tests {
 
     #[test]
     fn sample_holds_at_least_the_requested_rows() {
-        let mut r = Replay::new(50, 1_000_000);
+        let mut r = Replay::new(50, 100_000);
         for t in 0..100 {
             r.push(step(t as f32, 50));
         }
@@ -119,6 +120,6 @@ mod tests {
         assert_eq!(b.len(), 52); // 52 * 50 = 2600 >= 2560 > 51 * 50
         let distinct: std::collections::BTreeSet<u32> = b.iter().map(|s| s.obs[0] as u32).collect();
         assert!(distinct.len() > 30, "uniform sampling should spread over the buffer");
-        assert!(Replay::new(5, 10).sample(&mut rng, 10).is_empty());
+        assert!(Replay::new(5, 2).sample(&mut rng, 10).is_empty());
     }
 }

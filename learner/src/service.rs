@@ -25,7 +25,7 @@ use crate::batch::split;
 use crate::checkpoint::{self, CheckpointState};
 use crate::ingest::{self, Reject};
 use crate::limiter::Limiter;
-use crate::metrics::{EpisodeLine, IntervalLine, MetricsLog};
+use crate::metrics::{DeltaQLine, EpisodeLine, IntervalLine, MetricsLog};
 use crate::replay::Replay;
 use crate::settings::LearnerSettings;
 use crate::trainer::{TeamTrainer, UpdateStats};
@@ -189,11 +189,14 @@ impl Learner {
         std::fs::create_dir_all(&cfg.run_dir).with_context(|| format!("creating run dir {}", cfg.run_dir.display()))?;
         let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
         let dev = atoc_model::cpu_device();
-        dev.seed(cfg.seed);
         let mut trainers: Vec<TeamTrainer> = cfg
             .teams
             .iter()
-            .map(|t| TeamTrainer::new(&t.name, cfg.method, t.model.clone(), cfg.settings.hyper.clone(), &dev))
+            .enumerate()
+            .map(|(i, t)| {
+                let seed = atoc_model::team_seed(cfg.seed, i);
+                TeamTrainer::new(&t.name, cfg.method, t.model.clone(), cfg.settings.hyper.clone(), seed, &dev)
+            })
             .collect();
         let mut c = Counters::default();
         let mut limiter = Limiter::new(cfg.settings.updates_per_step, cfg.settings.slack_steps);
@@ -337,7 +340,7 @@ impl Learner {
     }
 
     fn ingest_delta_q(&mut self, m: Received<DeltaQBatch>) -> Result<(), Reject> {
-        let (team, _) = ingest::stream_of(&m.key, &self.cfg.run, &m.msg.actor)?;
+        let (team, actor) = ingest::stream_of(&m.key, &self.cfg.run, &m.msg.actor)?;
         let ti = self.team_index(&team).ok_or_else(|| Reject::UnknownTeam(team.clone()))?;
         let want = self.cfg.teams[ti].model.thought_dim;
         if m.msg.thought_dim as usize != want {
@@ -346,10 +349,27 @@ impl Learner {
         if self.limiter.warming_up() {
             return Ok(()); // ΔQ from an untrained critic carries no signal yet
         }
-        if let Some(loss) = self.trainers[ti].train_attention(&m.msg.thoughts.data, &m.msg.delta_q.data) {
+        if let Some(st) = self.trainers[ti].train_attention(&m.msg.thoughts.data, &m.msg.delta_q.data) {
             self.attention_updates += 1;
-            self.interval.attention += loss;
+            self.interval.attention += st.loss;
             self.interval.attention_n += 1;
+            let line = DeltaQLine {
+                kind: "delta_q",
+                time_s: self.started.elapsed().as_secs_f64(),
+                updates: self.c.updates,
+                actor: &actor,
+                team: &team,
+                episode: m.msg.episode,
+                samples: st.samples,
+                dq_mean: st.dq_mean,
+                dq_std: st.dq_std,
+                dq_positive: st.dq_positive,
+                auc_before: st.auc_before,
+                attention_loss: st.loss,
+            };
+            if let Err(e) = self.metrics.write(&line) {
+                tracing::warn!("metrics.jsonl: {e}");
+            }
         }
         Ok(())
     }

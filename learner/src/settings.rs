@@ -1,4 +1,4 @@
-//! Learner settings; defaults are the paper's (batch 2560, replay 10^6 agent transitions, warm-up
+//! Learner settings; defaults are the paper's (batch 2560, replay 10^5 joint steps, warm-up
 //! of 30 episodes, one update per collected env step).
 
 use serde::{Deserialize, Serialize};
@@ -12,7 +12,7 @@ pub struct LearnerSettings {
     pub hyper: Hyper,
     /// Agent samples per minibatch (whole joint steps are drawn until at least this many).
     pub batch_rows: usize,
-    /// Replay capacity in agent transitions.
+    /// Replay capacity in joint steps (all agents of one env step).
     pub replay_capacity: usize,
     /// Episodes (summed over envs and actors) collected before the first update.
     pub warmup_episodes: u64,
@@ -36,7 +36,7 @@ impl Default for LearnerSettings {
         Self {
             hyper: Hyper::default(),
             batch_rows: 2560,
-            replay_capacity: 1_000_000,
+            replay_capacity: 100_000,
             warmup_episodes: 30,
             updates_per_step: 1.0,
             slack_steps: 200,
@@ -80,11 +80,11 @@ impl LearnerSettings {
         if !(1..=1 << 20).contains(&self.batch_rows) {
             return Err(SettingsError { field: "batch_rows", value: self.batch_rows.to_string(), allowed: "must be in 1..=1048576" });
         }
-        if self.replay_capacity < self.batch_rows {
+        if !(1..=10_000_000).contains(&self.replay_capacity) {
             return Err(SettingsError {
                 field: "replay_capacity",
                 value: self.replay_capacity.to_string(),
-                allowed: "must be >= batch_rows",
+                allowed: "must be in 1..=10000000 joint steps",
             });
         }
         positive("updates_per_step", self.updates_per_step, "must be finite and > 0")?;
@@ -120,7 +120,7 @@ mod tests {
         let e = s.validate().unwrap_err();
         assert_eq!(e.field, "gamma");
         assert!(e.to_string().contains("[0, 1]"));
-        let s = LearnerSettings { replay_capacity: 10, ..Default::default() };
+        let s = LearnerSettings { replay_capacity: 0, ..Default::default() };
         assert_eq!(s.validate().unwrap_err().field, "replay_capacity");
     }
 }

@@ -4,14 +4,35 @@
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use atoc_model::{ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, TeamNets, tensor2};
+use atoc_model::{ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, ParamInit, TeamNets, tensor2};
 
 use crate::batch::{PhaseBatches, SubBatch};
 use crate::targets::soft_update;
+
+/// How an episode's ΔQ become the attention unit's labels.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum AttentionLabels {
+    /// The paper's: ΔQ min-max normalised per episode to [0, 1]. Soft-label BCE then has its
+    /// optimum at the mean label, so `p` hovers there and the 0.5 threshold means little.
+    #[serde(rename = "minmax")]
+    MinMax,
+    /// `1[ΔQ > 0]`: `p` estimates P(communication helps | h), and 0.5 is the break-even point.
+    #[default]
+    #[serde(rename = "sign")]
+    Sign,
+}
+
+impl AttentionLabels {
+    pub fn labels(self, delta_q: &[f32]) -> Vec<f32> {
+        match self {
+            AttentionLabels::MinMax => min_max(delta_q),
+            AttentionLabels::Sign => delta_q.iter().map(|&d| if d > 0.0 { 1.0 } else { 0.0 }).collect(),
+        }
+    }
+}
 
 /// Optimisation settings; defaults are the paper's.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -24,12 +45,40 @@ pub struct Hyper {
     pub tau: f64,
     /// PyTorch's Adam epsilon (burn's default is 1e-5).
     pub adam_epsilon: f64,
+    /// `"sign"` (default) or `"minmax"` (the paper's).
+    pub attention_labels: AttentionLabels,
+    /// Attention Adam steps on each episode's ΔQ batch.
+    pub attention_passes: u32,
 }
 
 impl Default for Hyper {
     fn default() -> Self {
-        Self { lr_actor: 1e-3, lr_critic: 1e-3, lr_attention: 1e-3, gamma: 0.96, tau: 0.001, adam_epsilon: 1e-8 }
+        Self {
+            lr_actor: 1e-3,
+            lr_critic: 1e-3,
+            lr_attention: 1e-3,
+            gamma: 0.96,
+            tau: 0.001,
+            adam_epsilon: 1e-8,
+            attention_labels: AttentionLabels::default(),
+            attention_passes: 1,
+        }
     }
+}
+
+/// What one ΔQ batch (one actor-episode) told the attention unit, and how well it already knew.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttentionStats {
+    pub samples: usize,
+    pub dq_mean: f64,
+    pub dq_std: f64,
+    /// Share of samples with ΔQ > 0 (communication helped).
+    pub dq_positive: f64,
+    /// AUC of the attention's `p` for "ΔQ > 0" on this batch before training on it (0.5: no skill);
+    /// `None` when the batch holds only one class.
+    pub auc_before: Option<f64>,
+    /// BCE loss of the first pass.
+    pub loss: f64,
 }
 
 /// Losses of one update, averaged over the phases that ran.
@@ -69,12 +118,14 @@ pub struct TeamTrainer {
 }
 
 impl TeamTrainer {
-    /// Fresh networks on `dev` (the learner trains on `dev.autodiff()`).
-    pub fn new(team: &str, method: Method, cfg: ModelConfig, hyper: Hyper, dev: &Device) -> Self {
+    /// Fresh networks on `dev` (the learner trains on `dev.autodiff()`), equal to
+    /// `TeamNets::new(&cfg, seed, dev)`: the same draws in the same order.
+    pub fn new(team: &str, method: Method, cfg: ModelConfig, hyper: Hyper, seed: u64, dev: &Device) -> Self {
         let ad = dev.clone().autodiff();
-        let actor = ActorNet::new(&cfg, &ad);
-        let critic = Critic::new(&cfg, &ad);
-        let attention = Attention::new(&cfg, &ad);
+        let mut init = ParamInit::new(seed);
+        let actor = ActorNet::init(&cfg, &mut init, &ad);
+        let critic = Critic::init(&cfg, &mut init, &ad);
+        let attention = Attention::init(&cfg, &mut init, &ad);
         let adam = AdamConfig::new().with_epsilon(hyper.adam_epsilon as f32);
         Self {
             team: team.to_string(),
@@ -172,24 +223,35 @@ impl TeamTrainer {
         }
     }
 
-    /// One attention step on an episode's initiator thoughts and raw ΔQ: labels are ΔQ min-max
-    /// normalised to [0, 1] (all equal: 0.5, no preference), loss is binary cross-entropy.
-    /// Returns the loss, or `None` for an empty batch.
-    pub fn train_attention(&mut self, thoughts: &[f32], delta_q: &[f32]) -> Option<f64> {
+    /// Attention steps on an episode's initiator thoughts and raw ΔQ: labels by
+    /// `hyper.attention_labels`, binary cross-entropy, `hyper.attention_passes` Adam steps.
+    /// Returns the batch's statistics, or `None` for an empty or mis-sized batch.
+    pub fn train_attention(&mut self, thoughts: &[f32], delta_q: &[f32]) -> Option<AttentionStats> {
         let k = delta_q.len();
         if k == 0 || thoughts.len() != k * self.cfg.thought_dim {
             return None;
         }
-        let labels = min_max(delta_q);
+        let before = atoc_model::to_vec(self.attention.valid().probs(tensor2(thoughts, k, self.cfg.thought_dim, &self.dev)));
+        let positive: Vec<bool> = delta_q.iter().map(|&d| d > 0.0).collect();
+        let labels = self.hyper.attention_labels.labels(delta_q);
         let h = tensor2(thoughts, k, self.cfg.thought_dim, &self.ad);
         let y = tensor2(&labels, k, 1, &self.ad);
-        let x = self.attention.logits(h);
-        // Stable BCE-with-logits: max(x,0) - x·y + ln(1 + e^{-|x|}).
-        let loss = (relu(x.clone()) - x.clone() * y + x.abs().neg().exp().log1p()).mean();
-        let v = loss.clone().into_scalar::<f32>() as f64;
-        let grads = GradientsParams::from_grads(loss.backward(), &self.attention);
-        self.attention = self.opt_attention.step(self.hyper.lr_attention, self.attention.clone(), grads);
-        Some(v)
+        let mut first_loss = None;
+        for _ in 0..self.hyper.attention_passes.max(1) {
+            let loss = self.attention.bce_loss(h.clone(), y.clone());
+            first_loss.get_or_insert(loss.clone().into_scalar::<f32>() as f64);
+            let grads = GradientsParams::from_grads(loss.backward(), &self.attention);
+            self.attention = self.opt_attention.step(self.hyper.lr_attention, self.attention.clone(), grads);
+        }
+        let (mean, std) = mean_std(delta_q);
+        Some(AttentionStats {
+            samples: k,
+            dq_mean: mean,
+            dq_std: std,
+            dq_positive: positive.iter().filter(|&&p| p).count() as f64 / k as f64,
+            auc_before: auc(&before, &positive),
+            loss: first_loss.unwrap_or(f64::NAN),
+        })
     }
 
     /// The online networks as one plain (non-autodiff) module, what actors run.
@@ -239,6 +301,39 @@ fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: 
     loss_v
 }
 
+fn mean_std(v: &[f32]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
+    let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// Area under the ROC curve of `scores` for the `positive` class (Mann–Whitney, ties count half);
+/// `None` when either class is empty.
+pub fn auc(scores: &[f32], positive: &[bool]) -> Option<f64> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
+    // Average ranks (1-based) over runs of equal scores.
+    let mut rank = vec![0.0f64; scores.len()];
+    let mut i = 0;
+    while i < order.len() {
+        let mut j = i;
+        while j + 1 < order.len() && scores[order[j + 1]] == scores[order[i]] {
+            j += 1;
+        }
+        let r = (i + j) as f64 / 2.0 + 1.0;
+        order[i..=j].iter().for_each(|&k| rank[k] = r);
+        i = j + 1;
+    }
+    let n_pos = positive.iter().filter(|&&p| p).count() as f64;
+    let n_neg = positive.len() as f64 - n_pos;
+    if n_pos == 0.0 || n_neg == 0.0 {
+        return None;
+    }
+    let pos_ranks: f64 = rank.iter().zip(positive).filter(|&(_, &p)| p).map(|(r, _)| r).sum();
+    Some((pos_ranks - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg))
+}
+
 /// Min-max normalisation to [0, 1]; a constant input maps to 0.5 (no information either way).
 pub fn min_max(v: &[f32]) -> Vec<f32> {
     let lo = v.iter().copied().fold(f32::INFINITY, f32::min);
@@ -252,6 +347,21 @@ pub fn min_max(v: &[f32]) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn auc_ranks_and_ties() {
+        assert_eq!(auc(&[0.1, 0.2, 0.8, 0.9], &[false, false, true, true]), Some(1.0));
+        assert_eq!(auc(&[0.9, 0.8, 0.2, 0.1], &[false, false, true, true]), Some(0.0));
+        assert_eq!(auc(&[0.5, 0.5], &[false, true]), Some(0.5));
+        assert_eq!(auc(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true]), Some(0.75));
+        assert_eq!(auc(&[0.1, 0.2], &[true, true]), None);
+    }
+
+    #[test]
+    fn sign_labels_are_one_where_communication_helped() {
+        assert_eq!(AttentionLabels::Sign.labels(&[-0.2, 0.0, 0.3]), vec![0.0, 0.0, 1.0]);
+        assert_eq!(AttentionLabels::MinMax.labels(&[-0.2, 0.0, 0.3]), min_max(&[-0.2, 0.0, 0.3]));
+    }
 
     #[test]
     fn min_max_maps_to_unit_interval() {

@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use atoc_learner::batch::split;
 use atoc_learner::checkpoint::{self, CheckpointState};
 use atoc_learner::replay::JointStep;
-use atoc_learner::{Hyper, TeamTrainer};
+use atoc_learner::{AttentionLabels, Hyper, TeamTrainer};
 use atoc_model::{Group, Method, ModelConfig};
 
 const N: usize = 6;
@@ -22,6 +22,7 @@ fn small_cfg() -> ModelConfig {
         critic_hidden: [16, 8],
         attention_hidden: 4,
         lstm_hidden: 4,
+        lone: atoc_model::LoneRule::Channel,
     }
 }
 
@@ -46,8 +47,7 @@ fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
 
 fn trainer_with(method: Method, hyper: Hyper) -> TeamTrainer {
     let dev = atoc_model::cpu_device();
-    dev.seed(11);
-    TeamTrainer::new("agents", method, small_cfg(), hyper, &dev)
+    TeamTrainer::new("agents", method, small_cfg(), hyper, 11, &dev)
 }
 
 fn trainer(method: Method) -> TeamTrainer {
@@ -79,26 +79,57 @@ fn repeated_updates_fit_the_critic_for_every_method() {
     }
 }
 
+/// `k` initiator thoughts whose first unit decides whether communication helped: ΔQ > 0 (of
+/// random size) where it is 1, ΔQ < 0 where it is 0; the other units are noise.
+fn feature_batch(rng: &mut StdRng, k: usize) -> (Vec<f32>, Vec<f32>) {
+    let helped: Vec<bool> = (0..k).map(|_| rng.random::<bool>()).collect();
+    let thoughts = (0..k * 8).map(|i| if i % 8 == 0 { f32::from(u8::from(helped[i / 8])) } else { rng.random_range(0.0..0.5) }).collect();
+    let dq = helped.iter().map(|&h| if h { rng.random_range(0.1..3.0) } else { rng.random_range(-3.0..-0.1) }).collect();
+    (thoughts, dq)
+}
+
 #[test]
-fn attention_learns_its_normalised_delta_q_labels() {
-    // A larger step than the paper's 1e-3 so that a few hundred steps separate the classes.
+fn sign_labels_teach_the_attention_to_separate_helped_from_not() {
     let mut t = trainer_with(Method::Atoc, Hyper { lr_attention: 1e-2, ..Hyper::default() });
     let mut rng = StdRng::seed_from_u64(2);
-    // Thoughts whose first unit decides ΔQ: high first unit, communication helped.
+    let (th, dq) = feature_batch(&mut rng, 32);
+    let first = t.train_attention(&th, &dq).unwrap();
+    assert_eq!(first.samples, 32);
+    assert!((0.0..=1.0).contains(&first.dq_positive));
+    for _ in 0..150 {
+        let (th, dq) = feature_batch(&mut rng, 32);
+        t.train_attention(&th, &dq).unwrap();
+    }
+    // A fresh episode: its AUC is measured before the unit trains on it.
+    let (th, dq) = feature_batch(&mut rng, 64);
+    let after = t.train_attention(&th, &dq).unwrap();
+    assert!(after.auc_before.unwrap() > 0.9, "AUC {:?} (first batch {:?})", after.auc_before, first.auc_before);
+    assert!(after.loss < first.loss * 0.5, "BCE {} -> {}", first.loss, after.loss);
+    // 0.5 is the break-even point: helped thoughts above it, the others below.
+    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(&th, 64, 8, &atoc_model::cpu_device())));
+    let wrong = (0..64).filter(|&i| (p[i] >= 0.5) != (dq[i] > 0.0)).count();
+    assert!(wrong <= 3, "{wrong} of 64 on the wrong side of 0.5");
+    assert!(t.train_attention(&th[..8], &dq).is_none(), "mismatched sizes are refused");
+}
+
+#[test]
+fn minmax_labels_keep_the_papers_relative_targets() {
+    // Communication helped every initiator, some more than others: the paper's per-episode
+    // min-max labels still call the least-helped one 0, so p falls below 0.5 for it.
+    let mut t = trainer_with(Method::Atoc, Hyper { lr_attention: 1e-2, attention_labels: AttentionLabels::MinMax, ..Hyper::default() });
     let k = 32;
-    let thoughts: Vec<f32> = (0..k * 8).map(|i| if i % 8 == 0 { (i / 8 % 2) as f32 } else { rng.random_range(0.0..0.1) }).collect();
-    let dq: Vec<f32> = (0..k).map(|i| if i % 2 == 1 { 3.0 } else { -1.0 }).collect();
+    let thoughts: Vec<f32> = (0..k * 8).map(|i| if i % 8 == 0 { (i / 8 % 2) as f32 } else { 0.05 }).collect();
+    let dq: Vec<f32> = (0..k).map(|i| if i % 2 == 1 { 3.0 } else { 1.0 }).collect();
     let first = t.train_attention(&thoughts, &dq).unwrap();
+    assert_eq!(first.dq_positive, 1.0);
+    assert_eq!(first.auc_before, None, "one class only");
     let mut last = first;
     for _ in 0..300 {
         last = t.train_attention(&thoughts, &dq).unwrap();
     }
-    assert!(last < first * 0.5, "BCE {first} -> {last}");
-    assert!(t.train_attention(&thoughts[..8], &dq).is_none(), "mismatched sizes are refused");
-    let nets = t.online();
-    let h = atoc_model::tensor2(&thoughts, k, 8, &atoc_model::cpu_device());
-    let p = atoc_model::to_vec(nets.attention.probs(h));
-    assert!(p[1] > 0.8 && p[0] < 0.2, "p(helped) {} p(not) {}", p[1], p[0]);
+    assert!(last.loss < first.loss * 0.5, "BCE {} -> {}", first.loss, last.loss);
+    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(&thoughts, k, 8, &atoc_model::cpu_device())));
+    assert!(p[1] > 0.8 && p[0] < 0.2, "p(helped more) {} p(helped less) {}", p[1], p[0]);
 }
 
 #[test]

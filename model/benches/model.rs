@@ -29,8 +29,8 @@ fn groups_of_four(count: usize, offset: usize) -> Vec<Group> {
 fn infer_50(c: &mut Criterion) {
     let cfg = ModelConfig::new(OBS, ACT);
     let dev = cpu_device();
-    let actor = ActorNet::new(&cfg, &dev);
-    let attention = Attention::new(&cfg, &dev);
+    let actor = ActorNet::new(&cfg, 1, &dev);
+    let attention = Attention::new(&cfg, 3, &dev);
     let mut rng = StdRng::seed_from_u64(1);
     let obs = rand_vec(&mut rng, 50 * OBS);
     let plan = CommPlan::groups(&groups_of_four(12, 0), 50);
@@ -53,8 +53,8 @@ fn infer_50(c: &mut Criterion) {
 fn fwd_bwd_2560(c: &mut Criterion) {
     let cfg = ModelConfig::new(OBS, ACT);
     let dev = cpu_device().autodiff();
-    let actor = ActorNet::new(&cfg, &dev);
-    let critic = Critic::new(&cfg, &dev);
+    let actor = ActorNet::new(&cfg, 1, &dev);
+    let critic = Critic::new(&cfg, 2, &dev);
     let mut rng = StdRng::seed_from_u64(2);
     let n = 2560;
     let obs = rand_vec(&mut rng, n * OBS);

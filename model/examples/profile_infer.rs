@@ -20,8 +20,8 @@ fn time(label: &str, mut f: impl FnMut()) {
 fn main() {
     let cfg = ModelConfig::new(32, 2);
     let dev = cpu_device();
-    let actor = ActorNet::new(&cfg, &dev);
-    let att = Attention::new(&cfg, &dev);
+    let actor = ActorNet::new(&cfg, 1, &dev);
+    let att = Attention::new(&cfg, 3, &dev);
     let obs: Vec<f32> = (0..50 * 32)
         .map(|i| ((i * 37) % 100) as f32 / 50.0 - 1.0)
         .collect();

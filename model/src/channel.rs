@@ -12,7 +12,9 @@
 //! the first axis is the forward direction, 1 the backward one.
 
 use burn::module::{Module, Param};
-use burn::tensor::{Device, Distribution, Int, Tensor, activation};
+use burn::tensor::{Device, Int, Tensor, activation};
+
+use crate::init::ParamInit;
 
 #[derive(Module, Debug)]
 pub struct Channel {
@@ -22,15 +24,14 @@ pub struct Channel {
 }
 
 impl Channel {
-    /// PyTorch's LSTM initialisation: every weight uniform in ±1/√H.
-    pub fn new(d_input: usize, d_hidden: usize, device: &Device) -> Self {
-        let k = 1.0 / (d_hidden as f64).sqrt();
-        let u = || Distribution::Uniform(-k, k);
+    /// PyTorch's LSTM initialisation: every weight uniform in ±1/√H, drawn from `init`.
+    pub fn init(d_input: usize, d_hidden: usize, init: &mut ParamInit, device: &Device) -> Self {
+        let k = 1.0 / (d_hidden as f32).sqrt();
         let g = 4 * d_hidden;
         Self {
-            w_ih: Param::from_tensor(Tensor::random([2, d_input, g], u(), device)),
-            w_hh: Param::from_tensor(Tensor::random([2, d_hidden, g], u(), device)),
-            bias: Param::from_tensor(Tensor::random([2, g], u(), device)),
+            w_ih: init.uniform([2, d_input, g], k, device),
+            w_hh: init.uniform([2, d_hidden, g], k, device),
+            bias: init.uniform([2, g], k, device),
         }
     }
 
@@ -78,6 +79,14 @@ impl Channel {
             state = Some((h_t, c));
         }
         Tensor::stack::<4>(outputs, 1).reshape([2 * steps * groups, h])
+    }
+
+    /// Every row as a group of its own (one step from the zero state in each direction), in one
+    /// batched call: `[n, d_in]` -> `[n, 2H]`. Equal to `run_single` on each row.
+    pub fn run_alone(&self, x: Tensor<2>) -> Tensor<2> {
+        let n = x.dims()[0];
+        let out = self.run_wave(Tensor::cat(vec![x.clone(), x], 0), 1, n);
+        Tensor::cat(vec![out.clone().narrow(0, 0, n), out.narrow(0, n, n)], 1)
     }
 
     /// Runs one group on its own, unpadded: `[n, d_in]` thoughts in group order -> `[n, 2H]`.

@@ -3,6 +3,19 @@
 use std::fmt;
 use std::str::FromStr;
 
+/// What fills the `h̃` slot of an agent that is in no group (DESIGN.md "Grouping", rule 4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LoneRule {
+    /// The agent runs through the channel as a group of one, so `h̃` is always an LSTM output in
+    /// (−1, 1), grouped or not, and `μ_II` cannot learn to ignore the slot by telling them apart.
+    #[default]
+    Channel,
+    /// `h̃ = h` (unbounded ReLU values where grouped agents have LSTM outputs): the rule before,
+    /// kept to measure against.
+    Identity,
+}
+
 /// Sizes of one team's networks. Defaults are the paper's (DESIGN.md "Model").
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelConfig {
@@ -22,6 +35,8 @@ pub struct ModelConfig {
     pub attention_hidden: usize,
     /// LSTM units per direction; the channel output (2 × this) replaces the thought.
     pub lstm_hidden: usize,
+    /// `h̃` of agents in no group.
+    pub lone: LoneRule,
 }
 
 /// Upper bound on every layer size; far above anything sensible, it only catches garbage input.
@@ -48,6 +63,7 @@ impl ModelConfig {
             critic_hidden: [512, 256],
             attention_hidden: 64,
             lstm_hidden: 64,
+            lone: LoneRule::default(),
         }
     }
 

@@ -2,13 +2,14 @@
 //! build them on `cpu_device().autodiff()` to train, call `.valid()` to act.
 
 use burn::module::Module;
-use burn::nn::{Linear, LinearConfig};
+use burn::nn::Linear;
 use burn::tensor::activation::{relu, sigmoid, tanh};
 use burn::tensor::{Device, Tensor};
 
 use crate::channel::Channel;
-use crate::config::ModelConfig;
+use crate::config::{LoneRule, ModelConfig};
 use crate::grouping::Group;
+use crate::init::ParamInit;
 use crate::plan::CommPlan;
 
 /// Actor part I, `μ_I`: observation -> thought `h` (ReLU).
@@ -31,6 +32,9 @@ pub struct ActorNet {
     pub encoder: Encoder,
     pub channel: Channel,
     pub policy: PolicyHead,
+    /// What an agent in no group gets as `h̃` (a rule, not a weight: never exported).
+    #[module(skip)]
+    pub lone: LoneRule,
 }
 
 /// `Q(o, a)` per agent.
@@ -56,10 +60,6 @@ pub struct TeamNets {
     pub attention: Attention,
 }
 
-fn linear(d_in: usize, d_out: usize, device: &Device) -> Linear {
-    LinearConfig::new(d_in, d_out).init(device)
-}
-
 /// # Panics
 /// All constructors panic on an invalid config (see `ModelConfig::validate`), naming the field.
 fn checked(cfg: &ModelConfig) {
@@ -69,19 +69,25 @@ fn checked(cfg: &ModelConfig) {
 }
 
 impl ActorNet {
-    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+    /// Weights determined by `seed` alone (see [`ParamInit`]).
+    pub fn new(cfg: &ModelConfig, seed: u64, device: &Device) -> Self {
+        Self::init(cfg, &mut ParamInit::new(seed), device)
+    }
+
+    pub fn init(cfg: &ModelConfig, init: &mut ParamInit, device: &Device) -> Self {
         checked(cfg);
         Self {
             encoder: Encoder {
-                l1: linear(cfg.obs_dim, cfg.encoder_hidden, device),
-                l2: linear(cfg.encoder_hidden, cfg.thought_dim, device),
+                l1: init.linear(cfg.obs_dim, cfg.encoder_hidden, device),
+                l2: init.linear(cfg.encoder_hidden, cfg.thought_dim, device),
             },
-            channel: Channel::new(cfg.thought_dim, cfg.lstm_hidden, device),
+            channel: Channel::init(cfg.thought_dim, cfg.lstm_hidden, init, device),
             policy: PolicyHead {
-                l1: linear(2 * cfg.thought_dim, cfg.policy_hidden[0], device),
-                l2: linear(cfg.policy_hidden[0], cfg.policy_hidden[1], device),
-                l3: linear(cfg.policy_hidden[1], cfg.act_dim, device),
+                l1: init.linear(2 * cfg.thought_dim, cfg.policy_hidden[0], device),
+                l2: init.linear(cfg.policy_hidden[0], cfg.policy_hidden[1], device),
+                l3: init.linear(cfg.policy_hidden[1], cfg.act_dim, device),
             },
+            lone: cfg.lone,
         }
     }
 
@@ -90,13 +96,13 @@ impl ActorNet {
         relu(self.encoder.l2.forward(relu(self.encoder.l1.forward(obs))))
     }
 
-    /// `h̃` for every row, `[B, thought]`; rows the plan leaves out keep `h̃ = h`.
+    /// `h̃` for every row, `[B, thought]`; rows in no group get [`Self::alone`].
     ///
     /// # Panics
     /// If a group plan was built for a different number of rows than `h` has.
     pub fn integrate(&self, h: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
         match plan {
-            CommPlan::None => h,
+            CommPlan::None => self.alone(h),
             CommPlan::Groups(p) | CommPlan::Sequence(p) => {
                 let rows = h.dims()[0];
                 assert_eq!(
@@ -106,15 +112,21 @@ impl ActorNet {
                     p.n_rows()
                 );
                 if p.n_waves() == 0 {
-                    return h;
+                    return self.alone(h);
                 }
                 let t = p.tensors(&h.device());
-                let mut bank = h;
+                let mut bank = h.clone();
                 for w in &t.waves {
                     let out = self.channel.integrate_wave(bank.clone(), w);
                     bank = Tensor::cat(vec![bank, out], 0);
                 }
-                bank.select(0, t.final_loc)
+                match (&t.lone_rows, self.lone) {
+                    (Some(lone), LoneRule::Channel) => {
+                        let alone = self.alone(h.select(0, lone.clone()));
+                        Tensor::cat(vec![bank, alone], 0).select(0, t.final_loc_lone)
+                    }
+                    _ => bank.select(0, t.final_loc),
+                }
             }
             CommPlan::Mean(p) => {
                 let t = p.tensors(h.dims()[0], &h.device());
@@ -124,14 +136,27 @@ impl ActorNet {
         }
     }
 
-    /// The reference semantics of `integrate` for groups: one group at a time, in order, each
-    /// member entering with its latest `h̃`. Slow (one channel call per group); for tests and
-    /// for reading.
-    pub fn integrate_one_by_one(&self, h: Tensor<2>, groups: &[Group]) -> Tensor<2> {
-        if groups.is_empty() {
-            return h;
+    /// `h̃` of agents that communicate with nobody, by the net's [`LoneRule`]: the channel run on
+    /// each row as a group of one, or `h` itself.
+    pub fn alone(&self, h: Tensor<2>) -> Tensor<2> {
+        match self.lone {
+            LoneRule::Channel => self.channel.run_alone(h),
+            LoneRule::Identity => h,
         }
-        let mut rows: Vec<Tensor<2>> = h.iter_dim(0).collect();
+    }
+
+    /// The reference semantics of `integrate` for groups: one group at a time, in order, each
+    /// member entering with its latest `h̃`, agents in no group by [`Self::alone`]. Slow (one
+    /// channel call per group); for tests and for reading.
+    pub fn integrate_one_by_one(&self, h: Tensor<2>, groups: &[Group]) -> Tensor<2> {
+        let mut rows: Vec<Tensor<2>> = h.clone().iter_dim(0).collect();
+        let mut grouped = vec![false; rows.len()];
+        groups.iter().flat_map(|g| &g.members).for_each(|&m| grouped[m] = true);
+        for (r, row) in rows.iter_mut().enumerate() {
+            if !grouped[r] {
+                *row = self.alone(row.clone());
+            }
+        }
         for g in groups {
             let x = Tensor::cat(g.members.iter().map(|&m| rows[m].clone()).collect(), 0);
             let out = self.channel.run_single(x);
@@ -159,12 +184,17 @@ impl ActorNet {
 }
 
 impl Critic {
-    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+    /// Weights determined by `seed` alone (see [`ParamInit`]).
+    pub fn new(cfg: &ModelConfig, seed: u64, device: &Device) -> Self {
+        Self::init(cfg, &mut ParamInit::new(seed), device)
+    }
+
+    pub fn init(cfg: &ModelConfig, init: &mut ParamInit, device: &Device) -> Self {
         checked(cfg);
         Self {
-            l1: linear(cfg.obs_dim + cfg.act_dim, cfg.critic_hidden[0], device),
-            l2: linear(cfg.critic_hidden[0], cfg.critic_hidden[1], device),
-            l3: linear(cfg.critic_hidden[1], 1, device),
+            l1: init.linear(cfg.obs_dim + cfg.act_dim, cfg.critic_hidden[0], device),
+            l2: init.linear(cfg.critic_hidden[0], cfg.critic_hidden[1], device),
+            l3: init.linear(cfg.critic_hidden[1], 1, device),
         }
     }
 
@@ -178,11 +208,16 @@ impl Critic {
 }
 
 impl Attention {
-    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+    /// Weights determined by `seed` alone (see [`ParamInit`]).
+    pub fn new(cfg: &ModelConfig, seed: u64, device: &Device) -> Self {
+        Self::init(cfg, &mut ParamInit::new(seed), device)
+    }
+
+    pub fn init(cfg: &ModelConfig, init: &mut ParamInit, device: &Device) -> Self {
         checked(cfg);
         Self {
-            l1: linear(cfg.thought_dim, cfg.attention_hidden, device),
-            l2: linear(cfg.attention_hidden, 1, device),
+            l1: init.linear(cfg.thought_dim, cfg.attention_hidden, device),
+            l2: init.linear(cfg.attention_hidden, 1, device),
         }
     }
 
@@ -205,11 +240,14 @@ impl Attention {
 }
 
 impl TeamNets {
-    pub fn new(cfg: &ModelConfig, device: &Device) -> Self {
+    /// Actor, critic and attention unit drawn in that order from one stream seeded by `seed`:
+    /// the same seed gives the same networks whatever else the process runs.
+    pub fn new(cfg: &ModelConfig, seed: u64, device: &Device) -> Self {
+        let mut init = ParamInit::new(seed);
         Self {
-            actor: ActorNet::new(cfg, device),
-            critic: Critic::new(cfg, device),
-            attention: Attention::new(cfg, device),
+            actor: ActorNet::init(cfg, &mut init, device),
+            critic: Critic::init(cfg, &mut init, device),
+            attention: Attention::init(cfg, &mut init, device),
         }
     }
 }

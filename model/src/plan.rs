@@ -183,6 +183,10 @@ pub struct GroupPlan {
     waves: Vec<Wave>,
     /// Bank row holding each row's final `h̃`.
     final_loc: Vec<usize>,
+    /// Rows in no group, ascending.
+    lone: Vec<usize>,
+    /// `final_loc` when the lone rows' `h̃` are appended to the bank after the last wave.
+    final_loc_lone: Vec<usize>,
     cache: DeviceCache<PlanTensors>,
 }
 
@@ -193,6 +197,8 @@ impl Clone for GroupPlan {
             groups: self.groups.clone(),
             waves: self.waves.clone(),
             final_loc: self.final_loc.clone(),
+            lone: self.lone.clone(),
+            final_loc_lone: self.final_loc_lone.clone(),
             cache: DeviceCache::default(),
         }
     }
@@ -202,6 +208,9 @@ impl Clone for GroupPlan {
 pub(crate) struct PlanTensors {
     pub waves: Vec<WaveTensors>,
     pub final_loc: Tensor<1, Int>,
+    /// Rows in no group (`None`: every row is in a group).
+    pub lone_rows: Option<Tensor<1, Int>>,
+    pub final_loc_lone: Tensor<1, Int>,
 }
 
 impl GroupPlan {
@@ -227,11 +236,18 @@ impl GroupPlan {
             bank_rows += wave.fwd_out.len();
             waves.push(wave);
         }
+        let lone: Vec<usize> = (0..n_rows).filter(|&r| loc[r] == r).collect();
+        let mut final_loc_lone = loc.clone();
+        for (k, &r) in lone.iter().enumerate() {
+            final_loc_lone[r] = bank_rows + k;
+        }
         Ok(Self {
             n_rows,
             groups: groups.to_vec(),
             waves,
             final_loc: loc,
+            lone,
+            final_loc_lone,
             cache: DeviceCache::default(),
         })
     }
@@ -270,6 +286,8 @@ impl GroupPlan {
         PlanTensors {
             waves,
             final_loc: index_tensor(&self.final_loc, device),
+            lone_rows: (!self.lone.is_empty()).then(|| index_tensor(&self.lone, device)),
+            final_loc_lone: index_tensor(&self.final_loc_lone, device),
         }
     }
 }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use atoc_model::{ActorNet, CommPlan, Group, cpu_device, export_named, tensor2, to_vec};
+use atoc_model::{ActorNet, CommPlan, Group, LoneRule, ModelConfig, cpu_device, export_named, tensor2, to_vec};
 use common::{max_abs_diff, rand_vec, rng, small_cfg};
 use rand::Rng;
 
@@ -28,7 +28,7 @@ fn random_groups(rng: &mut rand::rngs::StdRng, n: usize, count: usize) -> Vec<Gr
 fn batched_equals_one_by_one_on_random_overlapping_groups() {
     let device = cpu_device();
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
+    let actor = ActorNet::new(&cfg, 1, &device);
     let mut r = rng(7);
     let mut max_waves = 0;
     for case in 0..40 {
@@ -60,43 +60,44 @@ fn batched_equals_one_by_one_on_random_overlapping_groups() {
 }
 
 #[test]
-fn plan_is_reusable_and_rows_outside_groups_keep_their_thought() {
+fn plan_is_reusable_and_rows_outside_groups_follow_the_lone_rule() {
     let device = cpu_device();
-    let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
     let mut r = rng(3);
     let n = 6;
-    let h = tensor2(
-        &rand_vec(&mut r, n * cfg.thought_dim),
-        n,
-        cfg.thought_dim,
-        &device,
-    );
-    let plan = CommPlan::groups(&[Group::from_members(vec![4, 1, 2])], n);
-    let first = to_vec(actor.integrate(h.clone(), &plan));
-    let second = to_vec(actor.integrate(h.clone(), &plan));
-    assert_eq!(first, second);
-    let hv = to_vec(h);
-    let d = cfg.thought_dim;
-    for row in [0, 3, 5] {
-        assert_eq!(
-            first[row * d..(row + 1) * d],
-            hv[row * d..(row + 1) * d],
-            "row {row}"
-        );
+    for lone in [LoneRule::Channel, LoneRule::Identity] {
+        let cfg = ModelConfig { lone, ..small_cfg() };
+        let actor = ActorNet::new(&cfg, 1, &device);
+        let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &device).mul_scalar(3.0);
+        let plan = CommPlan::groups(&[Group::from_members(vec![4, 1, 2])], n);
+        let first = to_vec(actor.integrate(h.clone(), &plan));
+        assert_eq!(first, to_vec(actor.integrate(h.clone(), &plan)), "{lone:?}");
+        let d = cfg.thought_dim;
+        let hv = to_vec(h.clone());
+        for row in [0, 3, 5] {
+            let got = &first[row * d..(row + 1) * d];
+            let want = match lone {
+                // A group of one, the same channel: what a lone agent's thought would be in any group.
+                LoneRule::Channel => to_vec(actor.channel.run_single(h.clone().narrow(0, row, 1))),
+                LoneRule::Identity => hv[row * d..(row + 1) * d].to_vec(),
+            };
+            let diff = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            assert!(diff < 1e-6, "{lone:?} row {row}: {got:?} vs {want:?}");
+        }
+        assert_ne!(first[d..2 * d], hv[d..2 * d], "a group member's thought changes");
+        // With no groups at all, every row is lone; under `channel` its h̃ is an LSTM output like a
+        // grouped row's, in (−1, 1), where h (ReLU, scaled by 3 here) is not.
+        let none = to_vec(actor.integrate(h.clone(), &CommPlan::none()));
+        let bounded = none.iter().all(|v| v.abs() < 1.0);
+        assert_eq!(bounded, lone == LoneRule::Channel, "{lone:?}");
+        assert_eq!(none[0..d], first[0..d], "{lone:?}: a lone row is the same with or without others' groups");
     }
-    assert_ne!(
-        first[d..2 * d],
-        hv[d..2 * d],
-        "a group member's thought changes"
-    );
 }
 
 #[test]
 fn stacked_joint_steps_with_global_indices_match_each_step_alone() {
     let device = cpu_device();
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
+    let actor = ActorNet::new(&cfg, 1, &device);
     let mut r = rng(11);
     let n = 10;
     let steps = 3;
@@ -159,7 +160,7 @@ fn scalar_lstm(xs: &[Vec<f64>], w_ih: &[f32], w_hh: &[f32], b: &[f32], h: usize)
 fn channel_is_a_bidirectional_lstm_in_group_order() {
     let device = cpu_device();
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
+    let actor = ActorNet::new(&cfg, 1, &device);
     let w = export_named(&actor.channel);
     let get = |name: &str| w.iter().find(|t| t.name == name).unwrap().data.clone();
     let (w_ih, w_hh, bias) = (get("w_ih"), get("w_hh"), get("bias"));
@@ -196,7 +197,7 @@ fn channel_is_a_bidirectional_lstm_in_group_order() {
 fn commnet_is_mean_of_the_other_agents_in_the_segment() {
     let device = cpu_device();
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
+    let actor = ActorNet::new(&cfg, 1, &device);
     let d = cfg.thought_dim;
     let mut r = rng(9);
     let n = 9;
@@ -223,10 +224,10 @@ fn commnet_is_mean_of_the_other_agents_in_the_segment() {
 }
 
 #[test]
-fn bicnet_runs_each_segment_in_index_order_and_none_is_identity() {
+fn bicnet_runs_each_segment_in_index_order_and_none_leaves_every_row_alone() {
     let device = cpu_device();
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &device);
+    let actor = ActorNet::new(&cfg, 1, &device);
     let d = cfg.thought_dim;
     let mut r = rng(13);
     let n = 8;
@@ -239,9 +240,11 @@ fn bicnet_runs_each_segment_in_index_order_and_none_is_identity() {
     let want = actor.integrate_one_by_one(h.clone(), &groups);
     assert!(max_abs_diff(got, want) < 1e-5);
     assert_eq!(
-        max_abs_diff(actor.integrate(h.clone(), &CommPlan::none()), h),
+        max_abs_diff(actor.integrate(h.clone(), &CommPlan::none()), actor.alone(h.clone())),
         0.0
     );
+    let identity = ActorNet::new(&ModelConfig { lone: LoneRule::Identity, ..cfg }, 1, &device);
+    assert_eq!(max_abs_diff(identity.integrate(h.clone(), &CommPlan::none()), h), 0.0);
 }
 
 #[test]

@@ -12,7 +12,7 @@ fn defaults_are_the_papers_and_valid() {
         ([256, 128], [512, 256], 64)
     );
     c.validate().unwrap();
-    let actor = ActorNet::new(&c, &cpu_device());
+    let actor = ActorNet::new(&c, 1, &cpu_device());
     assert_eq!(actor.channel.hidden(), 64);
 }
 

@@ -18,6 +18,7 @@ fn cfg() -> ModelConfig {
         critic_hidden: [1, 1],
         attention_hidden: 1,
         lstm_hidden: 1,
+        lone: atoc_model::LoneRule::Identity,
     }
 }
 
@@ -39,7 +40,7 @@ const BIG: f32 = 30.0;
 /// a = tanh(first unit of h̃); the critic is Q = o_1 + K·a. Hence
 /// ΔQ_i = K · mean_{j∈G_i} [tanh(tanh GAMMA) − tanh(o_j0)].
 fn hand_made_nets() -> TeamNets {
-    let nets = TeamNets::new(&cfg(), &cpu_device());
+    let nets = TeamNets::new(&cfg(), 1, &cpu_device());
     let mut w = export_named(&nets);
     for t in w.iter_mut() {
         t.data.iter_mut().for_each(|v| *v = 0.0);
@@ -99,7 +100,7 @@ fn delta_q_matches_the_closed_form() {
 
 #[test]
 fn delta_q_is_zero_when_the_policy_ignores_the_channel() {
-    let nets = TeamNets::new(&common::small_cfg(), &cpu_device());
+    let nets = TeamNets::new(&common::small_cfg(), 1, &cpu_device());
     let mut w = export_named(&nets);
     let cfg = common::small_cfg();
     let t = w

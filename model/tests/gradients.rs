@@ -44,7 +44,7 @@ fn action_grad_fd(actor: &ActorNet, obs: &[f32], plan: &CommPlan, row: usize) ->
 #[test]
 fn initiator_action_depends_on_collaborator_observation_as_finite_differences_say() {
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let actor = ActorNet::new(&cfg, 1, &cpu_device().autodiff());
     let mut r = rng(21);
     let obs = rand_vec(&mut r, N * cfg.obs_dim);
     // Initiator 0 with collaborators 2 and 1; agent 3 is outside.
@@ -76,7 +76,7 @@ fn initiator_action_depends_on_collaborator_observation_as_finite_differences_sa
 #[test]
 fn without_communication_the_gradient_is_exactly_zero() {
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let actor = ActorNet::new(&cfg, 1, &cpu_device().autodiff());
     let mut r = rng(22);
     let obs = rand_vec(&mut r, N * cfg.obs_dim);
     for plan in [
@@ -122,8 +122,8 @@ impl ModuleVisitor for GradCheck<'_> {
 fn actor_loss_reaches_every_actor_parameter_through_the_channel() {
     let cfg = small_cfg();
     let dev = cpu_device().autodiff();
-    let actor = ActorNet::new(&cfg, &dev);
-    let critic = Critic::new(&cfg, &dev);
+    let actor = ActorNet::new(&cfg, 1, &dev);
+    let critic = Critic::new(&cfg, 2, &dev);
     let mut r = rng(23);
     let n = 12;
     let o = tensor2(&rand_vec(&mut r, n * cfg.obs_dim), n, cfg.obs_dim, &dev);
@@ -149,7 +149,7 @@ fn actor_loss_reaches_every_actor_parameter_through_the_channel() {
 #[test]
 fn valid_copy_computes_the_same_actions() {
     let cfg = small_cfg();
-    let actor = ActorNet::new(&cfg, &cpu_device().autodiff());
+    let actor = ActorNet::new(&cfg, 1, &cpu_device().autodiff());
     let plain = actor.valid();
     let mut r = rng(24);
     let obs = rand_vec(&mut r, N * cfg.obs_dim);
@@ -167,7 +167,7 @@ fn attention_bce_matches_the_textbook_formula_and_trains_the_unit() {
     use atoc_model::Attention;
     let cfg = small_cfg();
     let dev = cpu_device().autodiff();
-    let att = Attention::new(&cfg, &dev);
+    let att = Attention::new(&cfg, 3, &dev);
     let mut r = rng(25);
     let n = 6;
     let h = tensor2(

@@ -24,7 +24,7 @@ fn bits(t: &[atoc_model::NamedTensor]) -> Vec<(String, Vec<usize>, Vec<u32>)> {
 
 #[test]
 fn names_are_module_paths_in_a_fixed_order() {
-    let nets = TeamNets::new(&small_cfg(), &cpu_device());
+    let nets = TeamNets::new(&small_cfg(), 1, &cpu_device());
     let names: Vec<String> = export_named(&nets).into_iter().map(|t| t.name).collect();
     assert_eq!(names[0], "actor.encoder.l1.weight");
     assert_eq!(names[1], "actor.encoder.l1.bias");
@@ -53,9 +53,9 @@ fn names_are_module_paths_in_a_fixed_order() {
 fn round_trip_is_bit_exact_and_acts_the_same() {
     let cfg = small_cfg();
     let dev = cpu_device();
-    let src = TeamNets::new(&cfg, &dev);
+    let src = TeamNets::new(&cfg, 1, &dev);
     let exported = export_named(&src);
-    let dst = import_named(TeamNets::new(&cfg, &dev), &exported).unwrap();
+    let dst = import_named(TeamNets::new(&cfg, 2, &dev), &exported).unwrap();
     assert_eq!(bits(&export_named(&dst)), bits(&exported));
     let mut r = rng(2);
     let obs = tensor2(&rand_vec(&mut r, 6 * cfg.obs_dim), 6, cfg.obs_dim, &dev);
@@ -70,8 +70,8 @@ fn round_trip_is_bit_exact_and_acts_the_same() {
 fn import_into_an_autodiff_module_keeps_it_trainable() {
     let cfg = small_cfg();
     let ad = cpu_device().autodiff();
-    let exported = export_named(&ActorNet::new(&cfg, &cpu_device()));
-    let actor = import_named(ActorNet::new(&cfg, &ad), &exported).unwrap();
+    let exported = export_named(&ActorNet::new(&cfg, 1, &cpu_device()));
+    let actor = import_named(ActorNet::new(&cfg, 2, &ad), &exported).unwrap();
     let o = tensor2(&vec![0.5; 3 * cfg.obs_dim], 3, cfg.obs_dim, &ad);
     let grads = actor.act(o, &CommPlan::none()).sum().backward();
     assert!(actor.encoder.l1.weight.val().grad(&grads).is_some());
@@ -82,8 +82,8 @@ fn import_into_an_autodiff_module_keeps_it_trainable() {
 fn missing_wrong_shape_and_unknown_tensors_are_named() {
     let cfg = small_cfg();
     let dev = cpu_device();
-    let good = export_named(&TeamNets::new(&cfg, &dev));
-    let fresh = || TeamNets::new(&cfg, &dev);
+    let good = export_named(&TeamNets::new(&cfg, 1, &dev));
+    let fresh = || TeamNets::new(&cfg, 2, &dev);
 
     let missing: Vec<_> = good
         .iter()
@@ -130,7 +130,7 @@ fn missing_wrong_shape_and_unknown_tensors_are_named() {
 fn safetensors_file_round_trip_and_prefix_split() {
     let cfg = small_cfg();
     let dev = cpu_device();
-    let exported = export_named(&TeamNets::new(&cfg, &dev));
+    let exported = export_named(&TeamNets::new(&cfg, 1, &dev));
     let dir = std::env::temp_dir().join(format!("atoc-model-test-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("nets.safetensors");
@@ -147,7 +147,7 @@ fn safetensors_file_round_trip_and_prefix_split() {
     let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
     assert!(header.contains("\"actor.encoder.l1.weight\"") && header.contains("\"F32\""));
 
-    let actor = import_named(ActorNet::new(&cfg, &dev), &strip_prefix(&loaded, "actor")).unwrap();
+    let actor = import_named(ActorNet::new(&cfg, 2, &dev), &strip_prefix(&loaded, "actor")).unwrap();
     assert_eq!(
         export_named(&actor).len(),
         strip_prefix(&exported, "actor").len()

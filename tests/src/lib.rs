@@ -70,7 +70,7 @@ chunk_steps = 10
 
 [learner]
 batch_rows = 48
-replay_capacity = 20000
+replay_capacity = 2000
 warmup_episodes = 2
 publish_every_updates = 10
 publish_every_s = 0.5

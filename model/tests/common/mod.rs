@@ -17,6 +17,7 @@ pub fn small_cfg() -> ModelConfig {
         critic_hidden: [12, 8],
         attention_hidden: 6,
         lstm_hidden: 4,
+        lone: atoc_model::LoneRule::Channel,
     }
 }
 
