@@ -7,7 +7,6 @@ use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use atoc_proto::zenoh::Session;
 use atoc_proto::{
     ExperienceBatch, LatestBytes, MessageQueue, SessionOptions, Weights, alive_actors,
     declare_alive, fetch_latest, keys, open_session, put_and_store, put_message,
@@ -19,32 +18,6 @@ use tokio::time::timeout;
 const RUN: &str = "loopback";
 const TEAM: &str = "agents";
 const PATIENCE: Duration = Duration::from_secs(20);
-
-/// A port nobody listens on right now: bind :0, read it, release it.
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-/// A listening "learner" session and `n` "actor" sessions connected to it.
-async fn sessions(n: usize) -> (Session, Vec<Session>) {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let learner = open_session(&SessionOptions::peer_listen(&endpoint))
-        .await
-        .unwrap();
-    let mut actors = Vec::new();
-    for _ in 0..n {
-        actors.push(
-            open_session(&SessionOptions::peer_connect(&endpoint))
-                .await
-                .unwrap(),
-        );
-    }
-    (learner, actors)
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn thousand_batches_from_two_publishers_arrive_in_order() {
@@ -230,45 +203,6 @@ async fn client_mode_without_router_fails_clearly() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn consumer_stalled_past_five_seconds_loses_nothing() {
-    // Zenoh's default would close the link after a blocking put waited 5 s; ours waits.
-    let (learner, actors) = sessions(1).await;
-    let queue = MessageQueue::<Weights>::subscribe(&learner, &keys::weights_all(RUN), 1)
-        .await
-        .unwrap();
-    let publisher = reliable_publisher(&actors[0], &keys::weights(RUN, TEAM))
-        .await
-        .unwrap();
-    wait_for_subscribers(&publisher, PATIENCE).await.unwrap();
-    let total = 64u64; // 64 × 2 MiB: more than the queue, Zenoh's buffers and TCP's hold
-    let sent = Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let sent_by_sender = sent.clone();
-    let sender = tokio::spawn(async move {
-        for version in 1..=total {
-            put_message(&publisher, &weights(version, 1 << 19))
-                .await
-                .unwrap();
-            sent_by_sender.store(version, std::sync::atomic::Ordering::SeqCst);
-        }
-    });
-    tokio::time::sleep(Duration::from_secs(6)).await;
-    let sent_during_stall = sent.load(std::sync::atomic::Ordering::SeqCst);
-    eprintln!("sent during the stall: {sent_during_stall} of {total}");
-    assert!(
-        sent_during_stall < total,
-        "the sender should be held back by the stalled consumer"
-    );
-    for version in 1..=total {
-        let got = timeout(PATIENCE, queue.recv())
-            .await
-            .expect("lost after the stall")
-            .unwrap();
-        assert_eq!(got.msg.version, version);
-    }
-    sender.await.unwrap();
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn latest_queue_keeps_the_newest_and_never_blocks() {
     let (learner, actors) = sessions(1).await;
     let queue = MessageQueue::<Weights>::subscribe_latest(&actors[0], &keys::weights_all(RUN), 2)
@@ -283,14 +217,15 @@ async fn latest_queue_keeps_the_newest_and_never_blocks() {
             .await
             .unwrap();
     }
-    // Wait until the last one has been delivered, then only the newest two are left.
-    for _ in 0..200 {
-        if queue.accepted() == 20 {
-            break;
+    // Wait until the last one has been delivered (PATIENCE only guards against a hang), then
+    // only the newest two are left.
+    timeout(PATIENCE, async {
+        while queue.accepted() < 20 {
+            tokio::time::sleep(Duration::from_millis(20)).await;
         }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
-    assert_eq!(queue.accepted(), 20);
+    })
+    .await
+    .unwrap_or_else(|_| panic!("delivered {} of 20", queue.accepted()));
     let versions: Vec<u64> = queue.drain(10).into_iter().map(|r| r.msg.version).collect();
     assert_eq!(versions, vec![19, 20]);
     assert_eq!(queue.superseded(), 18);

@@ -611,15 +611,17 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
             .all(|&v| v != FORGED_VERSION && v <= m.learner().version),
         "a forged reply got through: {answers:?}"
     );
-    let s0 = m
+    // a0 reports once a second and may be ahead of the monitor's last learner status: freeze its
+    // version, then wait for the learner to be seen at it. A forged version never comes.
+    let in_use = m
         .last_actor
         .get("a0")
-        .expect("a0's status through the router");
-    assert!(
-        s0.version_in_use <= m.learner().version,
-        "a0 runs version {} the learner never made",
-        s0.version_in_use
-    );
+        .expect("a0's status through the router")
+        .version_in_use;
+    m.until(LONG, "a learner status as new as the version a0 runs", &logs, |m| {
+        m.learner().version >= in_use
+    });
+    assert_ne!(in_use, FORGED_VERSION, "a0 runs the forged version");
 
     // Control: the same rogue session does reach the learner where actors may put, so the
     // silence above is the router's access control, not a dead session.

@@ -18,14 +18,24 @@ fn learner_and_two_actors_train_checkpoint_and_resume() {
     let a0 = run.actor("a0");
     let a1 = run.actor("a1");
     let mut w = Watch::new(&run);
-    w.until(LONG, "updates from both actors' data, attention trained, two weight versions seen", &[&learner, &a0, &a1], |w| {
+    w.until(LONG, "updates from both actors' data, two weight versions seen", &[&learner, &a0, &a1], |w| {
         w.last_learner.as_ref().is_some_and(|l| {
             l.updates >= 60
-                && l.attention_updates >= 2
                 && l.version >= 4
                 && l.per_actor.get("a0").is_some_and(|c| c.batches >= 5)
                 && l.per_actor.get("a1").is_some_and(|c| c.batches >= 5)
         }) && w.weights_seen.len() == 2
+    });
+    // An attention update that provably happened after the first weights seen were exported: a
+    // status published after those weights, then one counting more attention updates, then
+    // weights published after that status. (However late the watch joined.)
+    let v_first = w.weights_seen[0].version;
+    w.until(LONG, "a learner status published after the first weights seen", &[&learner, &a0, &a1], |w| w.learner().version >= v_first);
+    let att0 = w.learner().attention_updates;
+    w.until(LONG, "an attention update after the first weights seen", &[&learner, &a0, &a1], |w| w.learner().attention_updates > att0);
+    let v_att = w.learner().version;
+    w.until(LONG, "weights published after that attention update", &[&learner, &a0, &a1], |w| {
+        w.weights_seen.last().is_some_and(|x| x.version > v_att)
     });
     // Both actors then act with weights at least as new as those published by now (actors report
     // once a second while the learner may publish tens of versions a second, so "equal" is no test).
@@ -100,14 +110,19 @@ fn a_killed_actor_does_not_stop_training_and_a_restarted_one_joins() {
     });
     a1.signal(libc::SIGKILL);
     a1.wait(Duration::from_secs(10));
-    std::thread::sleep(Duration::from_millis(300));
-    w.until(LONG, "a status after the kill", &[&learner], |_| true);
-    let before = w.learner().clone();
-    let a1_batches = before.per_actor["a1"].batches;
-    w.until(LONG, "training to go on with a0 alone", &[&learner, &a0], |w| {
-        let l = w.learner();
-        l.updates >= before.updates + 40 && l.per_actor["a0"].batches > before.per_actor["a0"].batches + 5
-    });
+    // Batches a1 sent before it died may still sit in the learner's socket or queue. Let the
+    // learner first take in a window of a0's later batches (it drains in arrival order), and only
+    // then freeze a1's count: from there on it must not move while training goes on.
+    let window = |w: &mut Watch, what: &str, logs: &[&atoc_tests::Proc]| {
+        let (u, b0) = (w.learner().updates, w.learner().per_actor["a0"].batches);
+        w.until(LONG, what, logs, |w| {
+            let l = w.learner();
+            l.updates >= u + 40 && l.per_actor["a0"].batches > b0 + 5
+        });
+    };
+    window(&mut w, "training to go on with a0 alone (a1's last batches drain)", &[&learner, &a0]);
+    let a1_batches = w.learner().per_actor["a1"].batches;
+    window(&mut w, "more training with a0 alone", &[&learner, &a0]);
     assert_eq!(w.learner().per_actor["a1"].batches, a1_batches, "a killed actor sends nothing");
     let a1 = run.actor("a1");
     w.until(LONG, "the restarted a1 to deliver again", &[&learner, &a0, &a1], |w| {
@@ -133,9 +148,15 @@ fn garbage_on_the_experience_key_is_rejected_and_training_goes_on() {
     assert!(!w.learner().per_actor.contains_key("mallory"));
 }
 
-/// Updates per collected env step, measured between two status snapshots taken after warm-up.
-fn measured_ratio(actors: usize) -> f64 {
-    let run = Run::new(&format!("e2e-ratio-{actors}"), "updates_per_step = 0.5\nslack_steps = 40\n");
+const RATIO: f64 = 0.5;
+const SLACK_STEPS: u64 = 40;
+/// From `atoc_tests::small_config`: envs per actor and env steps per published batch.
+const ENVS: u64 = 2;
+const CHUNK_STEPS: u64 = 10;
+
+/// (updates, env steps) done between two status snapshots taken after warm-up.
+fn measured_window(actors: usize) -> (u64, u64) {
+    let run = Run::new(&format!("e2e-ratio-{actors}"), &format!("updates_per_step = {RATIO}\nslack_steps = {SLACK_STEPS}\n"));
     let learner = run.learner(&[]);
     let procs: Vec<_> = (0..actors).map(|k| run.actor(&format!("a{k}"))).collect();
     let mut w = Watch::new(&run);
@@ -145,14 +166,25 @@ fn measured_ratio(actors: usize) -> f64 {
     let a = w.learner().clone();
     w.until(LONG, "1200 more env steps", &logs, |w| w.learner().env_steps >= a.env_steps + 1200);
     let b = w.learner().clone();
-    (b.updates - a.updates) as f64 / (b.env_steps - a.env_steps) as f64
+    (b.updates - a.updates, b.env_steps - a.env_steps)
 }
 
+/// The limiter's guarantee, whatever the load: the learner never runs ahead of
+/// `RATIO × (steps − warm-up)`, and the steps it has counted run ahead of what it allows by at
+/// most each actor's slack plus what each actor holds unflushed (one chunk per env). So between
+/// any two snapshots `|Δupdates − RATIO·Δsteps|` is at most `RATIO` times that excess (+1 for
+/// the update in progress); a learner- or actor-bound machine moves within it, never past it.
 #[test]
 fn update_to_step_ratio_holds_with_one_and_two_actors() {
     let _g = serial();
-    for actors in [1, 2] {
-        let r = measured_ratio(actors);
-        assert!((r - 0.5).abs() <= 0.05, "{actors} actor(s): {r:.3} updates per env step, configured 0.5");
+    for actors in [1u64, 2] {
+        let (du, ds) = measured_window(actors as usize);
+        let bound = RATIO * (actors * SLACK_STEPS + actors * ENVS * CHUNK_STEPS) as f64 + 1.0;
+        let off = du as f64 - RATIO * ds as f64;
+        assert!(
+            off.abs() <= bound,
+            "{actors} actor(s): {du} updates in {ds} env steps ({:.3}/step), {off:+.0} from the configured {RATIO} (bound ±{bound})",
+            du as f64 / ds as f64
+        );
     }
 }

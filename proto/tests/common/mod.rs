@@ -3,9 +3,10 @@
 
 use std::collections::BTreeMap;
 
+use atoc_proto::zenoh::Session;
 use atoc_proto::{
     ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group,
-    LearnerStatus, NamedTensor, SCHEMA, Step, Weights,
+    LearnerStatus, NamedTensor, SCHEMA, SessionOptions, Step, Weights, open_session,
 };
 
 /// A deterministic float pattern: distinct per (seed, index), finite, sign-mixed.
@@ -36,6 +37,7 @@ pub fn step(n: u32, obs_dim: u32, act_dim: u32, seed: u64) -> Step {
         terminal: false,
         truncated: seed % 2 == 1,
         groups,
+        neighbours: vec![],
     }
 }
 
@@ -142,4 +144,30 @@ pub fn learner_status() -> LearnerStatus {
         seq_gaps: 0,
         attention_updates: 12,
     }
+}
+
+/// A port nobody listens on right now: bind :0, read it, release it.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A listening "learner" session and `n` "actor" sessions connected to it.
+pub async fn sessions(n: usize) -> (Session, Vec<Session>) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let learner = open_session(&SessionOptions::peer_listen(&endpoint))
+        .await
+        .unwrap();
+    let mut actors = Vec::new();
+    for _ in 0..n {
+        actors.push(
+            open_session(&SessionOptions::peer_connect(&endpoint))
+                .await
+                .unwrap(),
+        );
+    }
+    (learner, actors)
 }
