@@ -33,6 +33,9 @@ pub struct TeamEnvStep {
     pub terminal: bool,
     pub truncated: bool,
     pub groups: Vec<Group>,
+    /// `[n_agents × K]` nearest observed teammates per agent (`n_agents`: empty slot); empty
+    /// when the team's critic reads no neighbours.
+    pub neighbours: Vec<u32>,
 }
 
 /// An episode that ended in one env: the world's summary and, per team, the communication rate
@@ -80,6 +83,8 @@ pub struct Rollout {
     t: Vec<usize>,
     comm_agent_steps: Vec<Vec<u64>>,
     dq: Vec<Vec<DeltaQSamples>>,
+    /// This step's neighbour slots, `[team][env]` (see `neighbour_slots`).
+    neighbours: Vec<Vec<Vec<u32>>>,
     rng: StdRng,
 }
 
@@ -119,6 +124,7 @@ impl Rollout {
             groups: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
             comm_agent_steps: teams.iter().map(|_| vec![0; e]).collect(),
             dq: teams.iter().map(|_| vec![DeltaQSamples::default(); e]).collect(),
+            neighbours: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
             t: vec![0; e],
             rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
             world,
@@ -172,6 +178,7 @@ impl Rollout {
         let h_tilde = actor.integrate(h.clone(), &plan);
         let a = actor.policy(h.clone(), h_tilde.clone());
         let mut taken = to_vec(a);
+        self.neighbours[team] = self.neighbour_slots(team);
         if mode == Mode::Train && matches!(plan, CommPlan::Groups(_)) {
             self.record_delta_q(team, n, &obs_t, &h, &h_tilde);
         }
@@ -220,6 +227,27 @@ impl Rollout {
         }
     }
 
+    /// Each agent's K nearest observed teammates in every env, `[envs][n_agents × K]`
+    /// (`n_agents`: empty slot), for the neighbours critic; empty vectors when it reads none.
+    fn neighbour_slots(&self, team: usize) -> Vec<Vec<u32>> {
+        let k = self.policies[team].cfg.critic_slots();
+        if k == 0 {
+            return vec![Vec::new(); self.n_envs()];
+        }
+        let n = self.world.teams()[team].n_agents;
+        (0..self.n_envs())
+            .map(|env| {
+                let mut slots = vec![n as u32; n * k];
+                for (i, field) in self.world.fields(env, team).into_iter().enumerate() {
+                    for (s, nb) in field.into_iter().take(k).enumerate() {
+                        slots[i * k + s] = nb.index as u32;
+                    }
+                }
+                slots
+            })
+            .collect()
+    }
+
     /// ΔQ of every group in force (the model's definition, noise-free), stored with the
     /// initiator's thought.
     fn record_delta_q(&mut self, team: usize, n: usize, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>) {
@@ -229,7 +257,16 @@ impl Rollout {
         if global.is_empty() {
             return;
         }
-        let dq = atoc_model::delta_q_given(&self.policies[team].nets, obs, h, h_tilde, &global);
+        let k = self.policies[team].cfg.critic_slots();
+        let rows = n * self.n_envs();
+        let nb = (k > 0).then(|| {
+            // Env-local indices to rows of the stacked batch; empty slots to `rows`.
+            let index = (0..self.n_envs())
+                .flat_map(|env| self.neighbours[team][env].iter().map(move |&j| if j as usize >= n { rows } else { env * n + j as usize }))
+                .collect();
+            atoc_model::Neighbourhood::new(k, rows, index)
+        });
+        let dq = atoc_model::delta_q_given(&self.policies[team].nets, obs, h, h_tilde, &global, nb.as_ref());
         let h_rows = to_vec(h.clone());
         let d = self.policies[team].cfg.thought_dim;
         for (g, dq) in global.iter().zip(dq) {
@@ -258,6 +295,7 @@ impl Rollout {
                     terminal: es.terminal,
                     truncated: es.truncated,
                     groups,
+                    neighbours: self.neighbours[team][env].clone(),
                 });
             }
             match es.finished {

@@ -394,6 +394,7 @@ fn to_wire(s: TeamEnvStep, rollout: &Rollout, team: usize) -> Step {
             .iter()
             .map(|g| atoc_proto::Group { initiator: g.initiator as u32, members: g.members.iter().map(|&m| m as u32).collect() })
             .collect(),
+        neighbours: s.neighbours,
     }
 }
 

@@ -131,3 +131,27 @@ fn training_forms_the_groups_evaluation_forms_when_nothing_is_flipped() {
     assert!(train.iter().all(|g| g.len() < 8), "not every agent initiates");
     assert_eq!(train, eval, "one initiator rule in training and evaluation");
 }
+
+#[test]
+fn the_neighbours_critic_gets_each_agents_nearest_teammates_and_its_delta_q() {
+    let s = scenario();
+    let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
+    let mut p = policy(obs_dim, 4);
+    p.cfg.critic = atoc_model::CriticKind::Neighbours;
+    p.cfg.critic_neighbours = 2;
+    p.nets = TeamNets::new(&p.cfg, 4, &atoc_model::cpu_device());
+    let mut r = Rollout::new(&s, vec![p], Method::Atoc, true, settings(), 9, atoc_model::cpu_device()).unwrap();
+    let fields = r.world.fields(0, 0);
+    let out = r.step(Mode::Train).unwrap();
+    let nb = &out.steps[0].neighbours;
+    assert_eq!(nb.len(), 8 * 2, "two slots per agent");
+    for (i, f) in fields.iter().enumerate() {
+        let want: Vec<u32> = f.iter().take(2).map(|n| n.index as u32).chain(std::iter::repeat(8)).take(2).collect();
+        assert_eq!(nb[i * 2..i * 2 + 2], want[..], "agent {i}: nearest observed teammates first, 8 = empty");
+    }
+    let mut finished = Vec::new();
+    for _ in 1..12 {
+        finished.extend(r.step(Mode::Train).unwrap().finished);
+    }
+    assert!(finished.iter().all(|f| !f.delta_q[0].delta_q.is_empty() && f.delta_q[0].delta_q.iter().all(|d| d.is_finite())));
+}

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use atoc_actor::ActorSettings;
 use atoc_actor::world::{ScenarioConfig, VecWorld};
 use atoc_learner::{LearnerSettings, TeamSpec};
-use atoc_model::{LoneRule, Method, ModelConfig};
+use atoc_model::{CriticKind, LoneRule, Method, ModelConfig};
 
 /// Network sizes shared by every team (the scenario fixes observation and action sizes).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -24,6 +24,11 @@ pub struct NetSizes {
     pub lstm_hidden: usize,
     /// `h̃` of agents in no group: `channel` (a group of one) or `identity` (`h̃ = h`).
     pub lone: LoneRule,
+    /// `local` (the paper's `Q(o_i, a_i)`) or `neighbours` (also the nearest observed teammates'
+    /// observations and actions).
+    pub critic: CriticKind,
+    /// Neighbour slots of the `neighbours` critic.
+    pub critic_neighbours: usize,
 }
 
 impl Default for NetSizes {
@@ -37,6 +42,8 @@ impl Default for NetSizes {
             attention_hidden: m.attention_hidden,
             lstm_hidden: m.lstm_hidden,
             lone: m.lone,
+            critic: m.critic,
+            critic_neighbours: m.critic_neighbours,
         }
     }
 }
@@ -53,6 +60,8 @@ impl NetSizes {
             attention_hidden: self.attention_hidden,
             lstm_hidden: self.lstm_hidden,
             lone: self.lone,
+            critic: self.critic,
+            critic_neighbours: self.critic_neighbours,
         }
     }
 }

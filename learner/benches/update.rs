@@ -26,7 +26,7 @@ fn joint_steps(rng: &mut StdRng) -> Vec<JointStep> {
         .map(|_| {
             let mut v = |n: usize| (0..n).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
             let groups = (0..4).map(|g| Group { initiator: 4 * g, members: (4 * g..4 * g + 4).collect() }).collect();
-            JointStep { obs: v(AGENTS * OBS), actions: v(AGENTS * 2), rewards: v(AGENTS), next_obs: v(AGENTS * OBS), terminal: false, groups }
+            JointStep { obs: v(AGENTS * OBS), actions: v(AGENTS * 2), rewards: v(AGENTS), next_obs: v(AGENTS * OBS), terminal: false, groups, neighbours: Box::new([]) }
         })
         .collect()
 }
@@ -53,7 +53,7 @@ fn n50_steps(rng: &mut StdRng) -> Vec<JointStep> {
         .map(|_| {
             let groups = overlapping_groups(rng, 50, 0.45);
             let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
-            JointStep { obs: v(50 * OBS), actions: v(50 * 2), rewards: v(50), next_obs: v(50 * OBS), terminal: false, groups }
+            JointStep { obs: v(50 * OBS), actions: v(50 * 2), rewards: v(50), next_obs: v(50 * OBS), terminal: false, groups, neighbours: Box::new([]) }
         })
         .collect()
 }
@@ -64,7 +64,7 @@ fn bench(c: &mut Criterion) {
     let mut rng = StdRng::seed_from_u64(1);
     let steps = joint_steps(&mut rng);
     let refs: Vec<&JointStep> = steps.iter().collect();
-    let batch = split(&refs, Method::Atoc, AGENTS, OBS, 2);
+    let batch = split(&refs, Method::Atoc, AGENTS, OBS, 2, 0);
     let dev = atoc_model::cpu_device();
     let mut t = TeamTrainer::new("agents", Method::Atoc, ModelConfig::new(OBS, 2), Hyper::default(), 1, &dev);
     let mut g = c.benchmark_group("learner");
@@ -73,7 +73,7 @@ fn bench(c: &mut Criterion) {
 
     let steps = n50_steps(&mut rng);
     let refs: Vec<&JointStep> = steps.iter().collect();
-    let batch = split(&refs, Method::Atoc, 50, OBS, 2);
+    let batch = split(&refs, Method::Atoc, 50, OBS, 2, 0);
     if let CommPlan::Groups(plan) = CommPlan::groups(&batch.comm.groups, batch.comm.rows) {
         let slots: usize = batch.comm.groups.iter().map(|g| g.members.len()).sum();
         eprintln!(

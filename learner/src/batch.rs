@@ -22,6 +22,23 @@ pub struct SubBatch {
     pub groups: Vec<Group>,
     /// CommNet/BiCNet: one segment of rows per joint step.
     pub segments: Vec<Range<usize>>,
+    /// The agent (index in its joint step) each row was taken from.
+    pub agents: Vec<usize>,
+    /// Neighbours critic: each row's place in [`NeighbourBanks`] (`step × n_agents + agent`)…
+    pub global_row: Vec<usize>,
+    /// …and its K neighbours' places there (`NeighbourBanks::rows` marks an empty slot).
+    pub nb_index: Vec<usize>,
+}
+
+/// Every agent of every sampled joint step, in `step × n_agents + agent` order: what the
+/// neighbours critic reads its neighbours' observations and stored actions from.
+#[derive(Debug, Default, Clone)]
+pub struct NeighbourBanks {
+    pub slots: usize,
+    pub rows: usize,
+    pub obs: Vec<f32>,
+    pub actions: Vec<f32>,
+    pub next_obs: Vec<f32>,
 }
 
 impl SubBatch {
@@ -31,21 +48,26 @@ impl SubBatch {
         self.actions.extend_from_slice(&s.actions[agent * act_dim..(agent + 1) * act_dim]);
         self.rewards.push(s.rewards[agent]);
         self.not_done.push(if s.terminal { 0.0 } else { 1.0 });
+        self.agents.push(agent);
         self.rows += 1;
     }
 }
 
-/// The two phases: `solo` (no communication, `h̃ = h`) and `comm` (through the channel).
+/// The two phases: `solo` (no communication) and `comm` (through the channel).
 #[derive(Debug, Default, Clone)]
 pub struct PhaseBatches {
     pub solo: SubBatch,
     pub comm: SubBatch,
+    /// Present when the critic reads `slots > 0` neighbours.
+    pub neighbours: Option<NeighbourBanks>,
 }
 
-/// Splits joint steps by how their agents acted under `method`.
-pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usize, act_dim: usize) -> PhaseBatches {
+/// Splits joint steps by how their agents acted under `method`; with `slots > 0` neighbour
+/// slots, also lays out every agent for the neighbours critic.
+pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usize, act_dim: usize, slots: usize) -> PhaseBatches {
     let mut out = PhaseBatches::default();
     for s in steps {
+        let (solo_start, comm_start) = (out.solo.rows, out.comm.rows);
         match method {
             Method::Ddpg => (0..n_agents).for_each(|i| out.solo.push_row(s, i, obs_dim, act_dim)),
             Method::CommNet | Method::BiCNet => {
@@ -55,9 +77,34 @@ pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usi
             }
             Method::Atoc => split_atoc_step(s, n_agents, obs_dim, act_dim, &mut out),
         }
+        if slots > 0 {
+            add_neighbours(&mut out, s, n_agents, (solo_start, comm_start), steps.len(), slots);
+        }
     }
     out
 }
+
+/// Appends joint step `s` to the banks and records, for its rows just added to each phase,
+/// where they and their neighbours sit in the banks.
+fn add_neighbours(out: &mut PhaseBatches, s: &JointStep, n: usize, starts: (usize, usize), n_steps: usize, slots: usize) {
+    let banks = out.neighbours.get_or_insert_with(|| NeighbourBanks { slots, rows: n_steps * n, ..Default::default() });
+    let base = banks.actions.len() / (s.actions.len() / n).max(1);
+    banks.obs.extend_from_slice(&s.obs);
+    banks.actions.extend_from_slice(&s.actions);
+    banks.next_obs.extend_from_slice(&s.next_obs);
+    let total = banks.rows;
+    for (sb, start) in [(&mut out.solo, starts.0), (&mut out.comm, starts.1)] {
+        for r in start..sb.rows {
+            let agent = sb.agents[r];
+            sb.global_row.push(base + agent);
+            for k in 0..slots {
+                let j = s.neighbours.get(agent * slots + k).map_or(n, |&j| j as usize);
+                sb.nb_index.push(if j < n { base + j } else { total });
+            }
+        }
+    }
+}
+
 
 fn split_atoc_step(s: &JointStep, n_agents: usize, obs_dim: usize, act_dim: usize, out: &mut PhaseBatches) {
     // Row of each agent in the comm sub-batch, for agents that are in at least one group.
@@ -94,6 +141,7 @@ mod tests {
             next_obs: obs.iter().map(|x| x + 100.0).collect::<Vec<_>>().into(),
             terminal,
             groups,
+            neighbours: Box::new([]),
         }
     }
 
@@ -105,7 +153,7 @@ mod tests {
     fn atoc_rows_split_by_membership_and_groups_are_reindexed() {
         // 6 agents; groups [4,1,2] then [2,5] (agent 2 in both); agents 0 and 3 act alone.
         let s = joint(6, vec![g(&[4, 1, 2]), g(&[2, 5])], false);
-        let b = split(&[&s, &s], Method::Atoc, 6, 1, 2);
+        let b = split(&[&s, &s], Method::Atoc, 6, 1, 2, 0);
         assert_eq!(b.solo.rows, 4);
         assert_eq!(b.comm.rows, 8);
         assert_eq!(b.solo.obs, vec![0.0, 3.0, 0.0, 3.0]);
@@ -122,13 +170,30 @@ mod tests {
     fn terminal_rows_do_not_bootstrap_and_baselines_use_whole_steps() {
         let s = joint(3, vec![], true);
         let t = joint(3, vec![], false);
-        let d = split(&[&s, &t], Method::Ddpg, 3, 1, 2);
+        let d = split(&[&s, &t], Method::Ddpg, 3, 1, 2, 0);
         assert_eq!(d.comm.rows, 0);
         assert_eq!(d.solo.not_done, vec![0.0, 0.0, 0.0, 1.0, 1.0, 1.0]);
-        let c = split(&[&s, &t], Method::CommNet, 3, 1, 2);
+        let c = split(&[&s, &t], Method::CommNet, 3, 1, 2, 0);
         assert_eq!(c.solo.rows, 0);
         assert_eq!(c.comm.segments, vec![0..3, 3..6]);
-        let a = split(&[&t], Method::Atoc, 3, 1, 2);
+        let a = split(&[&t], Method::Atoc, 3, 1, 2, 0);
         assert_eq!((a.solo.rows, a.comm.rows), (3, 0));
+    }
+
+    #[test]
+    fn neighbour_banks_hold_every_agent_and_rows_point_into_them() {
+        // 4 agents, 2 slots; agent 3 sees only agent 2 (slot 1 empty = 4).
+        let mut s = joint(4, vec![g(&[2, 0])], false);
+        s.neighbours = vec![1, 2, 0, 2, 3, 1, 2, 4].into();
+        let b = split(&[&s, &s], Method::Atoc, 4, 1, 2, 2);
+        let banks = b.neighbours.as_ref().unwrap();
+        assert_eq!((banks.rows, banks.slots, banks.obs.len()), (8, 2, 8));
+        // comm rows: agents 2, 0 of step 0, then of step 1; solo rows: 1, 3, then again.
+        assert_eq!(b.comm.global_row, vec![2, 0, 6, 4]);
+        assert_eq!(b.solo.global_row, vec![1, 3, 5, 7]);
+        assert_eq!(b.comm.nb_index[..4], [3, 1, 1, 2]);
+        assert_eq!(b.solo.nb_index[2..4], [2, 8], "agent 3: neighbour 2, then an empty slot");
+        assert_eq!(b.solo.nb_index[6..8], [6, 8], "the second step's rows point into its own bank rows");
+        assert!(split(&[&s], Method::Atoc, 4, 1, 2, 0).neighbours.is_none());
     }
 }

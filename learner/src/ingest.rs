@@ -41,13 +41,22 @@ pub fn stream_of(key: &str, run: &str, msg_actor: &str) -> Result<(String, Strin
 }
 
 /// The batch's steps as replay joint steps, after checking its sizes against the team's.
-pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim: usize) -> Result<Vec<JointStep>, Reject> {
+/// The batch's steps as replay entries, if they fit the team: its sizes, and `slots` neighbour
+/// slots per agent when the team's critic reads neighbours (0: any sent are dropped).
+pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim: usize, slots: usize) -> Result<Vec<JointStep>, Reject> {
     let got = (b.n_agents as usize, b.obs_dim as usize, b.act_dim as usize);
     if got != (n_agents, obs_dim, act_dim) {
         return Err(Reject::Shape(format!(
             "batch from {} has (n_agents, obs_dim, act_dim) = {got:?}, the team has {:?}",
             b.actor,
             (n_agents, obs_dim, act_dim)
+        )));
+    }
+    if let Some(s) = b.steps.iter().find(|s| slots > 0 && s.neighbour_slots(b.n_agents) != slots) {
+        return Err(Reject::Shape(format!(
+            "batch from {} has {} neighbour slots per agent, the team's critic reads {slots}",
+            b.actor,
+            s.neighbour_slots(b.n_agents)
         )));
     }
     Ok(b.steps
@@ -63,6 +72,7 @@ pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim
                 .iter()
                 .map(|g| Group { initiator: g.initiator as usize, members: g.members.iter().map(|&m| m as usize).collect() })
                 .collect(),
+            neighbours: if slots > 0 { s.neighbours.clone().into() } else { Box::new([]) },
         })
         .collect())
 }

@@ -15,6 +15,9 @@ pub struct JointStep {
     /// Only a true terminal state stops bootstrapping; a time-limit cut (truncation) does not.
     pub terminal: bool,
     pub groups: Vec<Group>,
+    /// `[n_agents × K]` neighbour slots for the neighbours critic (`n_agents`: empty); empty
+    /// for the local critic.
+    pub neighbours: Box<[u32]>,
 }
 
 /// Ring buffer of joint steps; capacity counts joint steps, as the paper's replay counts its joint
@@ -92,6 +95,7 @@ mod tests {
             next_obs: vec![tag; n].into(),
             terminal: false,
             groups: vec![],
+            neighbours: Box::new([]),
         }
     }
 

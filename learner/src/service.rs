@@ -307,7 +307,7 @@ impl Learner {
         let (team, actor) = ingest::stream_of(&m.key, &self.cfg.run, &m.msg.actor)?;
         let ti = self.team_index(&team).ok_or_else(|| Reject::UnknownTeam(team.clone()))?;
         let spec = &self.cfg.teams[ti];
-        let steps = ingest::joint_steps(&m.msg, spec.n_agents, spec.model.obs_dim, spec.model.act_dim)?;
+        let steps = ingest::joint_steps(&m.msg, spec.n_agents, spec.model.obs_dim, spec.model.act_dim, spec.model.critic_slots())?;
         let n_steps = steps.len() as u64;
         let episodes_ended = m.msg.steps.iter().filter(|s| s.terminal || s.truncated).count() as u64;
         for s in steps {
@@ -416,7 +416,7 @@ impl Learner {
     fn update_team(&mut self, ti: usize) -> UpdateStats {
         let spec = &self.cfg.teams[ti];
         let sample = self.replays[ti].sample(&mut self.rng, self.cfg.settings.batch_rows);
-        let batch = split(&sample, self.cfg.method, spec.n_agents, spec.model.obs_dim, spec.model.act_dim);
+        let batch = split(&sample, self.cfg.method, spec.n_agents, spec.model.obs_dim, spec.model.act_dim, spec.model.critic_slots());
         self.trainers[ti].update(&batch)
     }
 

@@ -7,9 +7,11 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use atoc_model::{ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, ParamInit, TeamNets, tensor2};
+use atoc_model::{
+    ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, NeighbourInput, Neighbourhood, ParamInit, TeamNets, tensor2,
+};
 
-use crate::batch::{PhaseBatches, SubBatch};
+use crate::batch::{NeighbourBanks, PhaseBatches, SubBatch};
 use crate::targets::soft_update;
 
 /// How an episode's ΔQ become the attention unit's labels.
@@ -185,25 +187,61 @@ impl TeamTrainer {
 
     /// The non-empty phases of a minibatch, in the paper's order (alone, then communicating),
     /// with their TD targets. The target networks only move after both phases, so both targets
-    /// are computed first, side by side.
+    /// are computed first; the two phases' forward passes run side by side.
     fn phases(&self, batch: &PhaseBatches) -> Vec<Phase> {
-        let solo = (batch.solo.rows > 0).then(|| (&batch.solo, CommPlan::none()));
-        let comm = (batch.comm.rows > 0).then(|| (&batch.comm, self.comm_plan(&batch.comm)));
-        match (solo, comm) {
-            (Some(a), Some(b)) => {
-                let (pa, pb) = rayon::join(|| self.phase(a), || self.phase(b));
-                vec![pa, pb]
-            }
-            (a, b) => a.or(b).map(|p| self.phase(p)).into_iter().collect(),
+        let mut parts = Vec::with_capacity(2);
+        if batch.solo.rows > 0 {
+            parts.push((&batch.solo, CommPlan::none()));
+        }
+        if batch.comm.rows > 0 {
+            parts.push((&batch.comm, self.comm_plan(&batch.comm)));
+        }
+        let banks = batch.neighbours.as_ref();
+        let acted = side_by_side(&parts, |p| self.act_phase(p, banks.is_some()));
+        let global = banks.map(|b| self.global_actions(b, &parts, &acted));
+        parts.into_iter().zip(acted).map(|(p, a)| self.phase(p, a, banks, global.as_ref())).collect()
+    }
+
+    /// What the target actor does at `o'` (and, for the neighbours critic, the online actor at
+    /// `o`), on the plain device.
+    fn act_phase(&self, (sb, plan): &(&SubBatch, CommPlan), with_current: bool) -> Acted {
+        let next = tensor2(&sb.next_obs, sb.rows, self.cfg.obs_dim, &self.dev);
+        let a_next = self.target_actor.act(next.clone(), plan);
+        let a_now = with_current.then(|| self.actor.valid().act(tensor2(&sb.obs, sb.rows, self.cfg.obs_dim, &self.dev), plan));
+        Acted { next, a_next, a_now }
+    }
+
+    /// Both phases' actions put back in bank order, so each row can read its neighbours'.
+    fn global_actions(&self, banks: &NeighbourBanks, parts: &[(&SubBatch, CommPlan)], acted: &[Acted]) -> GlobalActions {
+        let order: Vec<&[usize]> = parts.iter().map(|(sb, _)| sb.global_row.as_slice()).collect();
+        let perm = atoc_model::to_global_order(&order, &self.dev);
+        debug_assert_eq!(order.iter().map(|o| o.len()).sum::<usize>(), banks.rows);
+        let gather = |f: &dyn Fn(&Acted) -> Tensor<2>| Tensor::cat(acted.iter().map(f).collect(), 0).select(0, perm.clone());
+        GlobalActions {
+            next: gather(&|a| a.a_next.clone()),
+            now: gather(&|a| a.a_now.clone().expect("current actions for the neighbours critic")),
         }
     }
 
-    fn phase(&self, (sb, plan): (&SubBatch, CommPlan)) -> Phase {
+    fn phase(&self, (sb, plan): (&SubBatch, CommPlan), acted: Acted, banks: Option<&NeighbourBanks>, global: Option<&GlobalActions>) -> Phase {
         let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
+        // The neighbours' observations and actions each use of the critic sees: stored actions
+        // for the TD step, the target actor's at o' for the target, the current policy's (held
+        // fixed) for the actor step.
+        let nb = banks.zip(global).map(|(b, g)| {
+            let hood = Neighbourhood::new(b.slots, b.rows, sb.nb_index.clone());
+            let bank = |v: &[f32], dev: &Device| tensor2(v, b.rows, o, dev);
+            let next = hood.input(bank(&b.next_obs, &self.dev), g.next.clone());
+            let critic = hood.input(bank(&b.obs, &self.ad), tensor2(&b.actions, b.rows, d, &self.ad));
+            let actor = hood.input(bank(&b.obs, &self.ad), g.now.clone().autodiff());
+            (next, critic, actor)
+        });
+        let (nb_next, nb_critic, nb_actor) = match nb {
+            Some((n, c, a)) => (Some(n), Some(c), Some(a)),
+            None => (None, None, None),
+        };
         // y = r + γ·(1-terminal)·Q'(o', μ'(o')) with the same groups, a constant of the graph.
-        let next = tensor2(&sb.next_obs, sb.rows, o, &self.dev);
-        let a_next = self.target_actor.act(next.clone(), &plan);
-        let q_next = self.target_critic.q(next, a_next);
+        let q_next = self.target_critic.q_with(acted.next, acted.a_next, nb_next);
         let r = tensor2(&sb.rewards, sb.rows, 1, &self.dev);
         let not_done = tensor2(&sb.not_done, sb.rows, 1, &self.dev);
         Phase {
@@ -211,6 +249,8 @@ impl TeamTrainer {
             obs: tensor2(&sb.obs, sb.rows, o, &self.ad),
             act: tensor2(&sb.actions, sb.rows, d, &self.ad),
             plan,
+            nb_critic,
+            nb_actor,
         }
     }
 
@@ -269,17 +309,44 @@ impl TeamTrainer {
     }
 }
 
-/// One phase's minibatch on the autodiff device, with its TD targets and communication plan.
+/// One phase's minibatch on the autodiff device, with its TD targets and communication plan,
+/// and for the neighbours critic what the neighbours did (critic step) and do now (actor step).
 struct Phase {
     obs: Tensor<2>,
     act: Tensor<2>,
     y: Tensor<2>,
     plan: CommPlan,
+    nb_critic: Option<NeighbourInput>,
+    nb_actor: Option<NeighbourInput>,
+}
+
+/// One phase's forward passes needed before its TD target can be formed.
+struct Acted {
+    next: Tensor<2>,
+    a_next: Tensor<2>,
+    a_now: Option<Tensor<2>>,
+}
+
+/// Target actions at o' and current actions at o of every bank row (neighbours critic).
+struct GlobalActions {
+    next: Tensor<2>,
+    now: Tensor<2>,
+}
+
+/// `f` on each of (at most two) items, the two side by side on the compute pool.
+fn side_by_side<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    match items {
+        [a, b] => {
+            let (ra, rb) = rayon::join(|| f(a), || f(b));
+            vec![ra, rb]
+        }
+        _ => items.iter().map(f).collect(),
+    }
 }
 
 /// One critic Adam step on the TD error; returns (loss, mean Q).
 fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, p: &Phase) -> (f64, f64) {
-    let q = critic.q(p.obs.clone(), p.act.clone());
+    let q = critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
     let q_mean = q.clone().mean().into_scalar::<f32>() as f64;
     let loss = (q - p.y.clone()).square().mean();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
@@ -294,7 +361,7 @@ fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, p: &Phas
 /// multiply-adds.
 fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: &Critic, p: &Phase) -> f64 {
     let a = actor.act(p.obs.clone(), &p.plan);
-    let loss = critic.clone().no_grad().q(p.obs.clone(), a).mean().neg();
+    let loss = critic.clone().no_grad().q_with(p.obs.clone(), a, p.nb_actor.clone()).mean().neg();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
     let grads = GradientsParams::from_grads(loss.backward(), &*actor);
     *actor = opt.step(lr, actor.clone(), grads);
@@ -347,6 +414,89 @@ pub fn min_max(v: &[f32]) -> Vec<f32> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::batch::split;
+    use crate::replay::JointStep;
+    use atoc_model::{CriticKind, Group};
+
+    const N: usize = 4;
+    const OBS: usize = 3;
+
+    fn step(seed: f32) -> JointStep {
+        let v = |n: usize, k: f32| (0..n).map(|i| ((i as f32 + 1.0) * k + seed).sin()).collect::<Vec<f32>>().into();
+        JointStep {
+            obs: v(N * OBS, 0.7),
+            actions: v(N * 2, 1.3),
+            rewards: v(N, 0.4),
+            next_obs: v(N * OBS, 2.1),
+            terminal: false,
+            groups: vec![Group::from_members(vec![0, 1])],
+            // 0 sees 1 and 2, 1 sees 0 and 3, 2 sees 3 (one empty slot), 3 sees 2 and 1.
+            neighbours: vec![1, 2, 0, 3, 3, 4, 2, 1].into(),
+        }
+    }
+
+    fn trainer(critic: CriticKind) -> TeamTrainer {
+        let cfg = ModelConfig {
+            thought_dim: 8,
+            encoder_hidden: 8,
+            policy_hidden: [8, 8],
+            critic_hidden: [8, 8],
+            attention_hidden: 4,
+            lstm_hidden: 4,
+            critic,
+            critic_neighbours: 2,
+            ..ModelConfig::new(OBS, 2)
+        };
+        TeamTrainer::new("agents", Method::Atoc, cfg, Hyper::default(), 3, &atoc_model::cpu_device())
+    }
+
+    /// TD targets of the solo phase (agents 2, 3) and the comm phase (agents 0, 1).
+    fn targets(t: &TeamTrainer, s: &JointStep) -> Vec<f32> {
+        let b = split(&[s], Method::Atoc, N, OBS, 2, t.cfg.critic_slots());
+        t.phases(&b).iter().flat_map(|p| atoc_model::to_vec(p.y.clone().inner())).collect()
+    }
+
+    #[test]
+    fn neighbours_td_targets_read_next_observations_and_target_actions_not_stored_ones() {
+        let s = step(0.0);
+        for kind in [CriticKind::Neighbours, CriticKind::Local] {
+            let t = trainer(kind);
+            let base = targets(&t, &s);
+            // Agent 3's next observation: agent 2 (solo row 0) and agent 1 (comm row 1) see it.
+            let mut moved = s.clone();
+            moved.next_obs = s.next_obs.iter().enumerate().map(|(i, v)| if i / OBS == 3 { v + 0.5 } else { *v }).collect();
+            let y = targets(&t, &moved);
+            let changed = |i: usize| (y[i] - base[i]).abs() > 1e-7;
+            // Rows: solo [agent 2, agent 3], comm [agent 0, agent 1].
+            match kind {
+                CriticKind::Neighbours => {
+                    assert!(changed(0) && changed(3), "agents 2 and 1 see agent 3: {base:?} -> {y:?}");
+                    assert!(!changed(2), "agent 0 does not see agent 3");
+                }
+                CriticKind::Local => assert!(!changed(0) && !changed(2) && !changed(3), "{base:?} -> {y:?}"),
+            }
+            // The stored actions never enter the target: at o' the neighbours act by μ'.
+            let mut acted = s.clone();
+            acted.actions = s.actions.iter().map(|a| -a).collect();
+            assert_eq!(targets(&t, &acted), base, "{kind:?}");
+        }
+    }
+
+    #[test]
+    fn neighbours_critic_trains_with_finite_losses() {
+        let mut t = trainer(CriticKind::Neighbours);
+        let steps: Vec<JointStep> = (0..6).map(|i| step(i as f32)).collect();
+        let refs: Vec<&JointStep> = steps.iter().collect();
+        let b = split(&refs, Method::Atoc, N, OBS, 2, 2);
+        let first = t.update(&b);
+        let mut last = first;
+        for _ in 0..60 {
+            last = t.update(&b);
+        }
+        assert_eq!(last.phases, 2);
+        assert!(last.critic_loss.is_finite() && last.actor_loss.is_finite());
+        assert!(last.critic_loss < first.critic_loss, "critic loss {} -> {}", first.critic_loss, last.critic_loss);
+    }
 
     #[test]
     fn auc_ranks_and_ties() {

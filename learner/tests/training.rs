@@ -23,6 +23,8 @@ fn small_cfg() -> ModelConfig {
         attention_hidden: 4,
         lstm_hidden: 4,
         lone: atoc_model::LoneRule::Channel,
+        critic: atoc_model::CriticKind::Local,
+        critic_neighbours: 3,
     }
 }
 
@@ -40,6 +42,8 @@ fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
                 next_obs: v(N * OBS),
                 terminal: false,
                 groups: vec![Group { initiator: 0, members: vec![0, 1, 2] }, Group { initiator: 3, members: vec![3, 2, 4] }],
+                // Two slots: the next two agents round the ring; the last agent sees one.
+                neighbours: (0..N).flat_map(|i| [(i + 1) % N, if i + 1 == N { N } else { (i + 2) % N }]).map(|j| j as u32).collect(),
             }
         })
         .collect()
@@ -60,7 +64,7 @@ fn repeated_updates_fit_the_critic_for_every_method() {
         let mut rng = StdRng::seed_from_u64(5);
         let data = steps(&mut rng, 16);
         let refs: Vec<&JointStep> = data.iter().collect();
-        let batch = split(&refs, method, N, OBS, 2);
+        let batch = split(&refs, method, N, OBS, 2, 0);
         let mut t = trainer(method);
         let first = t.update(&batch);
         let mut last = first;
@@ -137,7 +141,7 @@ fn a_checkpoint_restores_networks_targets_and_optimisers_exactly() {
     let mut rng = StdRng::seed_from_u64(8);
     let data = steps(&mut rng, 8);
     let refs: Vec<&JointStep> = data.iter().collect();
-    let batch = split(&refs, Method::Atoc, N, OBS, 2);
+    let batch = split(&refs, Method::Atoc, N, OBS, 2, 0);
     let mut a = trainer(Method::Atoc);
     for _ in 0..5 {
         a.update(&batch);

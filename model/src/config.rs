@@ -16,6 +16,20 @@ pub enum LoneRule {
     Identity,
 }
 
+/// What the critic sees (DESIGN.md "Critic variants").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CriticKind {
+    /// The paper's `Q(o_i, a_i)`: it cannot tell what the channel coordinated, so the actor
+    /// gradient drives the communicating and the lone policy to the same action.
+    #[default]
+    Local,
+    /// `Q(o_i, a_i, o_N(i), a_N(i))` over the agent's `critic_neighbours` nearest observed
+    /// same-team agents: an action's value depends on what the neighbours do, so coordinating
+    /// through the channel can be credited. Centralised training, decentralised execution.
+    Neighbours,
+}
+
 /// Sizes of one team's networks. Defaults are the paper's (DESIGN.md "Model").
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelConfig {
@@ -37,7 +51,13 @@ pub struct ModelConfig {
     pub lstm_hidden: usize,
     /// `h̃` of agents in no group.
     pub lone: LoneRule,
+    pub critic: CriticKind,
+    /// Neighbour slots of a `neighbours` critic (nearest first; fewer are zero-padded).
+    pub critic_neighbours: usize,
 }
+
+/// Most neighbour slots a critic may have.
+pub const MAX_CRITIC_NEIGHBOURS: usize = 16;
 
 /// Upper bound on every layer size; far above anything sensible, it only catches garbage input.
 pub const MAX_LAYER: usize = 1 << 16;
@@ -64,6 +84,16 @@ impl ModelConfig {
             attention_hidden: 64,
             lstm_hidden: 64,
             lone: LoneRule::default(),
+            critic: CriticKind::default(),
+            critic_neighbours: 3,
+        }
+    }
+
+    /// Neighbour slots the critic reads: 0 for the local critic.
+    pub fn critic_slots(&self) -> usize {
+        match self.critic {
+            CriticKind::Local => 0,
+            CriticKind::Neighbours => self.critic_neighbours,
         }
     }
 
@@ -89,6 +119,13 @@ impl ModelConfig {
                     allowed: format!("must be in 1..={MAX_LAYER}"),
                 });
             }
+        }
+        if self.critic == CriticKind::Neighbours && !(1..=MAX_CRITIC_NEIGHBOURS).contains(&self.critic_neighbours) {
+            return Err(ConfigError {
+                field: "critic_neighbours",
+                value: self.critic_neighbours.to_string(),
+                allowed: format!("must be in 1..={MAX_CRITIC_NEIGHBOURS} for the neighbours critic"),
+            });
         }
         // An agent in several groups feeds its channel output back in as a thought.
         if 2 * self.lstm_hidden != self.thought_dim {

@@ -10,6 +10,7 @@ use crate::channel::Channel;
 use crate::config::{LoneRule, ModelConfig};
 use crate::grouping::Group;
 use crate::init::ParamInit;
+use crate::neighbours::NeighbourInput;
 use crate::plan::CommPlan;
 
 /// Actor part I, `μ_I`: observation -> thought `h` (ReLU).
@@ -37,12 +38,14 @@ pub struct ActorNet {
     pub lone: LoneRule,
 }
 
-/// `Q(o, a)` per agent.
+/// `Q(o, a)` per agent, or `Q(o, a, o_N, a_N)` with `slots` neighbour slots (0: local).
 #[derive(Module, Debug)]
 pub struct Critic {
     pub l1: Linear,
     pub l2: Linear,
     pub l3: Linear,
+    #[module(skip)]
+    pub slots: usize,
 }
 
 /// The attention unit: thought -> probability that the agent's field needs communication.
@@ -191,16 +194,40 @@ impl Critic {
 
     pub fn init(cfg: &ModelConfig, init: &mut ParamInit, device: &Device) -> Self {
         checked(cfg);
+        let slots = cfg.critic_slots();
+        // Own observation and action, then per slot the neighbour's observation, action, mask.
+        let d_in = (cfg.obs_dim + cfg.act_dim) * (1 + slots) + slots;
         Self {
-            l1: init.linear(cfg.obs_dim + cfg.act_dim, cfg.critic_hidden[0], device),
+            l1: init.linear(d_in, cfg.critic_hidden[0], device),
             l2: init.linear(cfg.critic_hidden[0], cfg.critic_hidden[1], device),
             l3: init.linear(cfg.critic_hidden[1], 1, device),
+            slots,
         }
     }
 
-    /// `Q(o, a)`, `[B, 1]`.
+    /// `Q(o, a)` of the local critic, `[B, 1]`.
+    ///
+    /// # Panics
+    /// If this is a neighbours critic (use [`Self::q_with`]).
     pub fn q(&self, obs: Tensor<2>, act: Tensor<2>) -> Tensor<2> {
-        let x = Tensor::cat(vec![obs, act], 1);
+        self.q_with(obs, act, None)
+    }
+
+    /// `Q(o, a)` or, for a neighbours critic, `Q(o, a, o_N, a_N)`; `[B, 1]`.
+    ///
+    /// # Panics
+    /// If neighbours are given to a local critic or missing for a neighbours critic.
+    pub fn q_with(&self, obs: Tensor<2>, act: Tensor<2>, nb: Option<NeighbourInput>) -> Tensor<2> {
+        let x = match nb {
+            None => {
+                assert_eq!(self.slots, 0, "a neighbours critic needs its neighbours' observations and actions");
+                Tensor::cat(vec![obs, act], 1)
+            }
+            Some(nb) => {
+                assert_eq!(nb.mask.dims()[1], self.slots, "neighbour slots given vs the critic's");
+                Tensor::cat(vec![obs, act, nb.obs, nb.act, nb.mask], 1)
+            }
+        };
         let x = relu(self.l1.forward(x));
         let x = relu(self.l2.forward(x));
         self.l3.forward(x)

@@ -19,6 +19,8 @@ fn cfg() -> ModelConfig {
         attention_hidden: 1,
         lstm_hidden: 1,
         lone: atoc_model::LoneRule::Identity,
+        critic: atoc_model::CriticKind::Local,
+        critic_neighbours: 3,
     }
 }
 
@@ -78,7 +80,7 @@ fn delta_q_matches_the_closed_form() {
         Group::from_members(vec![3, 1]),
         Group::from_members(vec![4, 0, 3]),
     ];
-    let got = delta_q(&nets, tensor2(&obs, n, 2, &cpu_device()), &groups);
+    let got = delta_q(&nets, tensor2(&obs, n, 2, &cpu_device()), &groups, None);
     // Cell value c = i·g = tanh(atanh GAMMA) = GAMMA, so h̃ = o·tanh(c) = tanh(GAMMA).
     let h_tilde0 = GAMMA.tanh() as f64;
     let a_comm = h_tilde0.tanh();
@@ -95,7 +97,7 @@ fn delta_q_matches_the_closed_form() {
             "group {g:?}: {dq} vs {want}"
         );
     }
-    assert!(delta_q(&nets, tensor2(&obs, n, 2, &cpu_device()), &[]).is_empty());
+    assert!(delta_q(&nets, tensor2(&obs, n, 2, &cpu_device()), &[], None).is_empty());
 }
 
 #[test]
@@ -119,6 +121,6 @@ fn delta_q_is_zero_when_the_policy_ignores_the_channel() {
         Group::from_members(vec![0, 1, 2]),
         Group::from_members(vec![3, 4, 1]),
     ];
-    let dq = delta_q(&nets, tensor2(&obs, 6, cfg.obs_dim, &cpu_device()), &groups);
+    let dq = delta_q(&nets, tensor2(&obs, 6, cfg.obs_dim, &cpu_device()), &groups, None);
     assert_eq!(dq, vec![0.0, 0.0]);
 }

@@ -33,6 +33,7 @@ fn batch(steps: usize, n: u32, obs_dim: u32, act_dim: u32) -> ExperienceBatch {
                 }
             })
             .collect(),
+        neighbours: vec![],
     };
     ExperienceBatch {
         schema: SCHEMA,

@@ -7,7 +7,8 @@ use crate::codec::Message;
 use crate::error::ProtoError;
 use crate::keys::last_segment_is;
 use crate::limits::{
-    MAX_AGENTS, MAX_DIM, MAX_DQ_SAMPLES, MAX_GROUPS_PER_STEP, MAX_STEPS_PER_BATCH,
+    MAX_AGENTS, MAX_DIM, MAX_DQ_SAMPLES, MAX_GROUPS_PER_STEP, MAX_NEIGHBOUR_SLOTS,
+    MAX_STEPS_PER_BATCH,
 };
 use crate::validate::{check_len, check_range, check_schema, validate_name};
 
@@ -35,6 +36,18 @@ pub struct Step {
     pub truncated: bool,
     /// Groups in the order the channel processed them (empty: nobody communicated).
     pub groups: Vec<Group>,
+    /// `[n_agents × K]`, row-major: each agent's K nearest observed teammates, nearest first;
+    /// `n_agents` marks an empty slot. Empty when the run's critic needs no neighbours (and then
+    /// not written at all, so such steps encode as before this field existed).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub neighbours: Vec<u32>,
+}
+
+impl Step {
+    /// Neighbour slots per agent (0 when none were sent).
+    pub fn neighbour_slots(&self, n_agents: u32) -> usize {
+        self.neighbours.len() / (n_agents.max(1) as usize)
+    }
 }
 
 /// A run of consecutive joint steps from one env of one actor.
@@ -120,10 +133,32 @@ impl ExperienceBatch {
         step.rewards.check(|| format!("steps[{i}].rewards"), &[n])?;
         step.next_obs
             .check(|| format!("steps[{i}].next_obs"), &[n, od])?;
+        validate_neighbours(i, step, self.n_agents)?;
         validate_groups(&step.groups, self.n_agents, seen, &|| {
             format!("steps[{i}].groups")
         })
     }
+}
+
+fn validate_neighbours(i: usize, step: &Step, n_agents: u32) -> Result<(), ProtoError> {
+    let len = step.neighbours.len();
+    let n = n_agents as usize;
+    if !len.is_multiple_of(n) || len / n > MAX_NEIGHBOUR_SLOTS {
+        return Err(ProtoError::Invalid {
+            field: format!("steps[{i}].neighbours"),
+            detail: format!("{len} entries: must be n_agents ({n}) × K with K in 0..={MAX_NEIGHBOUR_SLOTS}"),
+        });
+    }
+    let k = len / n;
+    for (at, &j) in step.neighbours.iter().enumerate() {
+        if j > n_agents || j as usize == at / k.max(1) {
+            return Err(ProtoError::Invalid {
+                field: format!("steps[{i}].neighbours[{at}]"),
+                detail: format!("{j}: must be another agent's index < {n_agents}, or {n_agents} for an empty slot"),
+            });
+        }
+    }
+    Ok(())
 }
 
 /// Reusable marks for duplicate detection: `mark[agent] == stamp` means "seen in this scope".

@@ -17,6 +17,8 @@ pub const MAX_DIM: u32 = 1024;
 pub const MAX_STEPS_PER_BATCH: usize = 1024;
 /// Groups in one step: each agent initiates at most one group.
 pub const MAX_GROUPS_PER_STEP: usize = MAX_AGENTS as usize;
+/// Neighbour slots per agent in a `Step` (the neighbours critic's K).
+pub const MAX_NEIGHBOUR_SLOTS: usize = 16;
 /// Samples `k` in one `DeltaQBatch` (initiators over one actor-episode).
 pub const MAX_DQ_SAMPLES: usize = 1 << 16;
 /// Tensors in one `Weights` message.

@@ -79,6 +79,7 @@ fn step(n: u32, od: u32, ad: u32) -> impl Strategy<Value = Step> {
                 terminal,
                 truncated,
                 groups,
+                neighbours: vec![],
             },
         )
 }

@@ -314,3 +314,27 @@ fn stream_keys_parse_back() {
     assert_eq!(keys::alive("r", "a0"), "atoc/r/alive/a0");
     assert!(keys::checked(&[("run", "bad/run")], || keys::learner_status("bad/run")).is_err());
 }
+
+#[test]
+fn neighbour_slots_are_whole_rows_of_other_agents() {
+    // experience(actor, seq, n_agents, obs_dim, act_dim, steps): 5 agents, K = 2.
+    let mut m = experience("a0", 0, 5, 4, 2, 1);
+    m.steps[0].neighbours = vec![1, 2, 0, 5, 4, 1, 2, 0, 3, 5];
+    m.validate().unwrap();
+    assert_eq!(m.steps[0].neighbour_slots(5), 2);
+    let round = decode::<ExperienceBatch>(&encode(&m)).unwrap();
+    assert_eq!(round.steps[0].neighbours, m.steps[0].neighbours);
+
+    let mut ragged = m.clone();
+    ragged.steps[0].neighbours.pop();
+    assert!(refuse(&ragged).to_string().contains("steps[0].neighbours"));
+    let mut own = m.clone();
+    own.steps[0].neighbours[2] = 1; // agent 1 naming itself
+    assert!(refuse(&own).to_string().contains("steps[0].neighbours[2]"));
+    let mut past = m.clone();
+    past.steps[0].neighbours[0] = 6;
+    assert_eq!(refuse(&past).reason(), "invalid");
+    let mut wide = m;
+    wide.steps[0].neighbours = vec![5; 5 * (limits::MAX_NEIGHBOUR_SLOTS + 1)];
+    assert!(refuse(&wide).to_string().contains("K in 0..="));
+}

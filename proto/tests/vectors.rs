@@ -110,6 +110,7 @@ fn experience() -> ExperienceBatch {
                         members: vec![0, 2],
                     },
                 ],
+                neighbours: vec![],
             },
             Step {
                 obs: a(vec![3, 2], vec![0.1, 0.6, -0.4, 1.1, 1.6, -1.9]),
@@ -119,6 +120,7 @@ fn experience() -> ExperienceBatch {
                 terminal: false,
                 truncated: true,
                 groups: vec![],
+                neighbours: vec![],
             },
         ],
     }

@@ -18,6 +18,8 @@ pub fn small_cfg() -> ModelConfig {
         attention_hidden: 6,
         lstm_hidden: 4,
         lone: atoc_model::LoneRule::Channel,
+        critic: atoc_model::CriticKind::Local,
+        critic_neighbours: 3,
     }
 }
 
