@@ -1,5 +1,6 @@
 //! `atoc plot`: learning curves from `<run>/metrics.jsonl` as a PNG: per-episode return and every
-//! scenario metric against episodes (raw points faint, moving average bold), and learner losses.
+//! scenario metric against episodes (raw points faint, moving average bold), learner losses, and
+//! per ΔQ batch the share of ΔQ > 0 and the attention's AUC before training on it.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -67,6 +68,13 @@ fn parse(text: &str) -> (Series, Series) {
             Some("interval") => {
                 let x = v["updates"].as_f64().unwrap_or(0.0);
                 for k in ["critic_loss", "actor_loss", "q_mean", "attention_loss"] {
+                    push(&mut lr, k, x, &v[k]);
+                }
+            }
+            // The attention diagnostics: does communication help (ΔQ > 0), and does p know when?
+            Some("delta_q") => {
+                let x = v["updates"].as_f64().unwrap_or(0.0);
+                for k in ["dq_positive", "auc_before", "dq_mean"] {
                     push(&mut lr, k, x, &v[k]);
                 }
             }
