@@ -3,7 +3,7 @@
 use std::fmt;
 use std::str::FromStr;
 
-/// What fills the `h̃` slot of an agent that is in no group (DESIGN.md "Grouping", rule 4).
+/// What fills the `h̃` slot of an agent that is in no group (docs/architecture.md "Grouping", rule 4).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LoneRule {
@@ -16,7 +16,7 @@ pub enum LoneRule {
     Identity,
 }
 
-/// What the critic sees (DESIGN.md "Critic variants").
+/// What the critic sees (docs/architecture.md "Critic variants").
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum CriticKind {
@@ -30,7 +30,7 @@ pub enum CriticKind {
     Neighbours,
 }
 
-/// Sizes of one team's networks. Defaults are the paper's (DESIGN.md "Model").
+/// Sizes of one team's networks. Defaults are the paper's (docs/architecture.md "Model").
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelConfig {
     /// Observation size per agent (set by the scenario).

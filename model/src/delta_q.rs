@@ -1,4 +1,4 @@
-//! ΔQ, the attention unit's training signal (DESIGN.md "Model"):
+//! ΔQ, the attention unit's training signal (docs/architecture.md "Model"):
 //! `ΔQ_i = mean_{j∈G_i} [Q(o_j, μ_II(h_j, h̃_j)) − Q(o_j, μ_II(h_j, alone(h_j)))]`, noise-free,
 //! where `alone` is the net's rule for an agent in no group. With the neighbours critic each
 //! term also sees j's neighbours, whose actions switch between comm and alone with j's when

@@ -1,4 +1,4 @@
-//! Communication groups (DESIGN.md "Grouping", rules 1–2): a pure, deterministic function of the
+//! Communication groups (docs/architecture.md "Grouping", rules 1–2): a pure, deterministic function of the
 //! attention probabilities and the observable fields.
 
 use std::cmp::Ordering;

@@ -1,4 +1,4 @@
-//! The neighbours a `neighbours` critic sees (DESIGN.md "Critic variants"): for each evaluated
+//! The neighbours a `neighbours` critic sees (docs/architecture.md "Critic variants"): for each evaluated
 //! row, up to K same-team agents from its observable field, nearest first, as rows of a bank of
 //! observations or actions. Missing neighbours read a zero row and carry mask 0.
 

@@ -1,4 +1,4 @@
-//! The networks of one team (DESIGN.md "Model"). The same types run with and without autodiff:
+//! The networks of one team (docs/architecture.md "Model"). The same types run with and without autodiff:
 //! build them on `cpu_device().autodiff()` to train, call `.valid()` to act.
 
 use burn::module::Module;
