@@ -154,36 +154,55 @@ const SLACK_STEPS: u64 = 40;
 const ENVS: u64 = 2;
 const CHUNK_STEPS: u64 = 10;
 
-/// (updates, env steps) done between two status snapshots taken after warm-up.
-fn measured_window(actors: usize) -> (u64, u64) {
+/// How far the learner is behind the ratio, in updates: `RATIO × (steps − warm-up end) − updates`
+/// (the warm-up end is what `allowed_steps` was computed from).
+fn lag(l: &atoc_proto::LearnerStatus) -> f64 {
+    let warmup_end = l.allowed_steps as f64 - (l.updates as f64 / RATIO).ceil() - SLACK_STEPS as f64;
+    RATIO * (l.env_steps as f64 - warmup_end) - l.updates as f64
+}
+
+/// How far the steps the learner counted may run past what it allows: each actor's slack plus
+/// what each holds unflushed (one chunk per env); times `RATIO`, the most the learner can lag.
+fn max_lag(actors: u64) -> f64 {
+    RATIO * (actors * SLACK_STEPS + actors * ENVS * CHUNK_STEPS) as f64 + 1.0
+}
+
+/// Lags at the start and the end of a window of at least 1200 env steps after warm-up, and the
+/// updates and env steps done in it.
+fn measured_window(actors: u64) -> (f64, f64, u64, u64) {
     let run = Run::new(&format!("e2e-ratio-{actors}"), &format!("updates_per_step = {RATIO}\nslack_steps = {SLACK_STEPS}\n"));
     let learner = run.learner(&[]);
     let procs: Vec<_> = (0..actors).map(|k| run.actor(&format!("a{k}"))).collect();
     let mut w = Watch::new(&run);
     let mut logs: Vec<&atoc_tests::Proc> = procs.iter().collect();
     logs.push(&learner);
-    w.until(LONG, "training past warm-up", &logs, |w| w.last_learner.as_ref().is_some_and(|l| !l.warming_up && l.updates >= 50));
+    // Warm-up is unlimited, so the learner starts behind by what was in flight when it ended;
+    // the window opens once it has worked that backlog off (the limiter holds actors meanwhile).
+    w.until(LONG, "training past warm-up, its backlog worked off", &logs, |w| {
+        w.last_learner.as_ref().is_some_and(|l| !l.warming_up && l.updates >= 50 && lag(l) <= max_lag(actors))
+    });
     let a = w.learner().clone();
     w.until(LONG, "1200 more env steps", &logs, |w| w.learner().env_steps >= a.env_steps + 1200);
     let b = w.learner().clone();
-    (b.updates - a.updates, b.env_steps - a.env_steps)
+    (lag(&a), lag(&b), b.updates - a.updates, b.env_steps - a.env_steps)
 }
 
-/// The limiter's guarantee, whatever the load: the learner never runs ahead of
-/// `RATIO × (steps − warm-up)`, and the steps it has counted run ahead of what it allows by at
-/// most each actor's slack plus what each actor holds unflushed (one chunk per env). So between
-/// any two snapshots `|Δupdates − RATIO·Δsteps|` is at most `RATIO` times that excess (+1 for
-/// the update in progress); a learner- or actor-bound machine moves within it, never past it.
+/// The limiter's guarantee, whatever the load: the learner never runs ahead of the ratio (lag
+/// ≥ −1, the update in progress) and falls behind it by at most `max_lag`; so over any window
+/// `Δupdates − RATIO·Δsteps = lag_start − lag_end` stays within ±`max_lag`, on a learner-bound
+/// machine as on an actor-bound one.
 #[test]
 fn update_to_step_ratio_holds_with_one_and_two_actors() {
     let _g = serial();
     for actors in [1u64, 2] {
-        let (du, ds) = measured_window(actors as usize);
-        let bound = RATIO * (actors * SLACK_STEPS + actors * ENVS * CHUNK_STEPS) as f64 + 1.0;
+        let (lag_a, lag_b, du, ds) = measured_window(actors);
+        let bound = max_lag(actors);
+        assert!((-1.0..=bound).contains(&lag_b), "{actors} actor(s): the learner lags {lag_b} updates at the end (allowed -1..={bound})");
         let off = du as f64 - RATIO * ds as f64;
         assert!(
             off.abs() <= bound,
-            "{actors} actor(s): {du} updates in {ds} env steps ({:.3}/step), {off:+.0} from the configured {RATIO} (bound ±{bound})",
+            "{actors} actor(s): {du} updates in {ds} env steps ({:.3}/step), {off:+.0} from the configured {RATIO} \
+             (bound ±{bound}; lag {lag_a} -> {lag_b})",
             du as f64 / ds as f64
         );
     }
