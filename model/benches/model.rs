@@ -2,8 +2,8 @@
 //! actor-loss forward+backward.
 
 use atoc_model::{
-    ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, on_compute_pool, tensor2,
-    to_vec,
+    ActorNet, Attention, CommPlan, Critic, Group, ModelConfig, cpu_device, on_compute_pool,
+    tensor2, to_vec,
 };
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;

@@ -120,11 +120,15 @@ impl ModelConfig {
                 });
             }
         }
-        if self.critic == CriticKind::Neighbours && !(1..=MAX_CRITIC_NEIGHBOURS).contains(&self.critic_neighbours) {
+        if self.critic == CriticKind::Neighbours
+            && !(1..=MAX_CRITIC_NEIGHBOURS).contains(&self.critic_neighbours)
+        {
             return Err(ConfigError {
                 field: "critic_neighbours",
                 value: self.critic_neighbours.to_string(),
-                allowed: format!("must be in 1..={MAX_CRITIC_NEIGHBOURS} for the neighbours critic"),
+                allowed: format!(
+                    "must be in 1..={MAX_CRITIC_NEIGHBOURS} for the neighbours critic"
+                ),
             });
         }
         // An agent in several groups feeds its channel output back in as a thought.

@@ -19,7 +19,12 @@ use crate::plan::CommPlan;
 ///
 /// # Panics
 /// If a group names a row outside `obs` (see `CommPlan::groups`).
-pub fn delta_q(nets: &TeamNets, obs: Tensor<2>, groups: &[Group], nb: Option<&Neighbourhood>) -> Vec<f32> {
+pub fn delta_q(
+    nets: &TeamNets,
+    obs: Tensor<2>,
+    groups: &[Group],
+    nb: Option<&Neighbourhood>,
+) -> Vec<f32> {
     if groups.is_empty() {
         return Vec::new();
     }
@@ -51,7 +56,13 @@ pub fn delta_q_given(
 }
 
 /// The local critic: every member row evaluated once, whatever groups it is in.
-fn delta_q_local(nets: &TeamNets, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>, groups: &[Group]) -> Vec<f32> {
+fn delta_q_local(
+    nets: &TeamNets,
+    obs: &Tensor<2>,
+    h: &Tensor<2>,
+    h_tilde: &Tensor<2>,
+    groups: &[Group],
+) -> Vec<f32> {
     let mut pos = vec![usize::MAX; obs.dims()[0]];
     let mut rows: Vec<i64> = Vec::new();
     for &m in groups.iter().flat_map(|g| &g.members) {
@@ -63,7 +74,8 @@ fn delta_q_local(nets: &TeamNets, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tens
     if rows.is_empty() {
         return Vec::new();
     }
-    let idx = Tensor::<1, Int>::from_data(TensorData::new(rows.clone(), [rows.len()]), &obs.device());
+    let idx =
+        Tensor::<1, Int>::from_data(TensorData::new(rows.clone(), [rows.len()]), &obs.device());
     let (actor, critic) = (&nets.actor, &nets.critic);
     let o = obs.clone().select(0, idx.clone());
     let hm = h.clone().select(0, idx.clone());
@@ -92,16 +104,34 @@ fn delta_q_neighbours(
     let a_comm = actor.policy(h.clone(), h_tilde.clone());
     let a_alone = actor.policy(h.clone(), actor.alone(h.clone()));
     // Evaluation rows: (group, member) in group order.
-    let pairs: Vec<(usize, usize)> = groups.iter().enumerate().flat_map(|(g, gr)| gr.members.iter().map(move |&j| (g, j))).collect();
+    let pairs: Vec<(usize, usize)> = groups
+        .iter()
+        .enumerate()
+        .flat_map(|(g, gr)| gr.members.iter().map(move |&j| (g, j)))
+        .collect();
     let member_rows: Vec<usize> = pairs.iter().map(|&(_, j)| j).collect();
     let device = obs.device();
     let idx = crate::device::index_tensor(&member_rows, &device);
-    let eval = Neighbourhood::new(nb.k(), r, member_rows.iter().flat_map(|&j| (0..nb.k()).map(move |s| nb.slot(j, s).unwrap_or(r))).collect());
+    let eval = Neighbourhood::new(
+        nb.k(),
+        r,
+        member_rows
+            .iter()
+            .flat_map(|&j| (0..nb.k()).map(move |s| nb.slot(j, s).unwrap_or(r)))
+            .collect(),
+    );
     // Alone: neighbours in the same group act alone too (rows r.. of the doubled action bank).
     let in_group = |g: usize, k: usize| groups[g].members.contains(&k);
-    let alone_nb = eval.remap(2 * r, |row, k| if in_group(pairs[row].0, k) { r + k } else { k });
+    let alone_nb = eval.remap(
+        2 * r,
+        |row, k| if in_group(pairs[row].0, k) { r + k } else { k },
+    );
     let o = obs.clone().select(0, idx.clone());
-    let q_comm = critic.q_with(o.clone(), a_comm.clone().select(0, idx.clone()), Some(eval.input(obs.clone(), a_comm.clone())));
+    let q_comm = critic.q_with(
+        o.clone(),
+        a_comm.clone().select(0, idx.clone()),
+        Some(eval.input(obs.clone(), a_comm.clone())),
+    );
     let both = Tensor::cat(vec![a_comm, a_alone.clone()], 0);
     let obs2 = Tensor::cat(vec![obs.clone(), obs.clone()], 0);
     let q_alone = critic.q_with(o, a_alone.select(0, idx), Some(alone_nb.input(obs2, both)));

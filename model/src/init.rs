@@ -22,13 +22,22 @@ pub struct ParamInit {
 
 impl ParamInit {
     pub fn new(seed: u64) -> Self {
-        Self { rng: StdRng::seed_from_u64(seed) }
+        Self {
+            rng: StdRng::seed_from_u64(seed),
+        }
     }
 
     /// A trainable parameter of the given shape, every element uniform in `[-bound, bound)`.
-    pub fn uniform<const D: usize>(&mut self, shape: [usize; D], bound: f32, device: &Device) -> Param<Tensor<D>> {
+    pub fn uniform<const D: usize>(
+        &mut self,
+        shape: [usize; D],
+        bound: f32,
+        device: &Device,
+    ) -> Param<Tensor<D>> {
         let n = shape.iter().product();
-        let values: Vec<f32> = (0..n).map(|_| self.rng.random_range(-bound..bound)).collect();
+        let values: Vec<f32> = (0..n)
+            .map(|_| self.rng.random_range(-bound..bound))
+            .collect();
         Param::from_tensor(Tensor::from_data(TensorData::new(values, shape), device))
     }
 

@@ -15,13 +15,15 @@ pub mod weights;
 
 pub use burn;
 pub use channel::Channel;
-pub use config::{ConfigError, CriticKind, LoneRule, MAX_CRITIC_NEIGHBOURS, Method, ModelConfig, UnknownMethod};
+pub use config::{
+    ConfigError, CriticKind, LoneRule, MAX_CRITIC_NEIGHBOURS, Method, ModelConfig, UnknownMethod,
+};
 pub use delta_q::{delta_q, delta_q_given};
 #[cfg(feature = "cuda")]
 pub use device::cuda_device;
 pub use device::{cpu_device, on_compute_pool, tensor2, to_vec};
-pub use init::{ParamInit, team_seed};
 pub use grouping::{Group, comm_matrix, communicating, form_groups, groups_threshold};
+pub use init::{ParamInit, team_seed};
 pub use neighbours::{NeighbourInput, Neighbourhood, to_global_order};
 pub use nets::{ActorNet, Attention, Critic, Encoder, PolicyHead, TeamNets};
 pub use plan::{CommPlan, GroupPlan, MeanPlan, PlanError};

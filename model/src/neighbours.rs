@@ -27,9 +27,20 @@ impl Neighbourhood {
     /// # Panics
     /// If `index` is not a whole number of `k` slots, `k` is 0, or a slot points past the bank.
     pub fn new(k: usize, bank_rows: usize, index: Vec<usize>) -> Self {
-        assert!(k > 0 && index.len().is_multiple_of(k), "{} neighbour slots are not rows of k = {k}", index.len());
-        assert!(index.iter().all(|&i| i <= bank_rows), "a neighbour slot points past the bank's {bank_rows} rows");
-        Self { k, bank_rows, index }
+        assert!(
+            k > 0 && index.len().is_multiple_of(k),
+            "{} neighbour slots are not rows of k = {k}",
+            index.len()
+        );
+        assert!(
+            index.iter().all(|&i| i <= bank_rows),
+            "a neighbour slot points past the bank's {bank_rows} rows"
+        );
+        Self {
+            k,
+            bank_rows,
+            index,
+        }
     }
 
     pub fn k(&self) -> usize {
@@ -68,22 +79,36 @@ impl Neighbourhood {
     /// If `bank` does not have `bank_rows` rows.
     pub fn gather(&self, bank: Tensor<2>) -> Tensor<2> {
         let [n, d] = bank.dims();
-        assert_eq!(n, self.bank_rows, "neighbour bank has {n} rows, the slots index {}", self.bank_rows);
+        assert_eq!(
+            n, self.bank_rows,
+            "neighbour bank has {n} rows, the slots index {}",
+            self.bank_rows
+        );
         let device = bank.device();
         let padded = Tensor::cat(vec![bank, Tensor::zeros([1, d], &device)], 0);
-        padded.select(0, index_tensor(&self.index, &device)).reshape([self.rows(), self.k * d])
+        padded
+            .select(0, index_tensor(&self.index, &device))
+            .reshape([self.rows(), self.k * d])
     }
 
     /// 1 for present neighbours, 0 for empty slots, `[rows, K]`.
     pub fn mask(&self, device: &Device) -> Tensor<2> {
-        let m: Vec<f32> = self.index.iter().map(|&i| if i < self.bank_rows { 1.0 } else { 0.0 }).collect();
+        let m: Vec<f32> = self
+            .index
+            .iter()
+            .map(|&i| if i < self.bank_rows { 1.0 } else { 0.0 })
+            .collect();
         Tensor::from_data(TensorData::new(m, [self.rows(), self.k]), device)
     }
 
     /// The critic input from banks of observations and actions (both `bank_rows` rows).
     pub fn input(&self, obs_bank: Tensor<2>, act_bank: Tensor<2>) -> NeighbourInput {
         let device = obs_bank.device();
-        NeighbourInput { obs: self.gather(obs_bank), act: self.gather(act_bank), mask: self.mask(&device) }
+        NeighbourInput {
+            obs: self.gather(obs_bank),
+            act: self.gather(act_bank),
+            mask: self.mask(&device),
+        }
     }
 }
 
@@ -99,7 +124,10 @@ pub fn to_global_order(global_of: &[&[usize]], device: &Device) -> Tensor<1, Int
     let mut offset = 0;
     for block in global_of {
         for (r, &g) in block.iter().enumerate() {
-            assert!(g < total && at[g] == usize::MAX, "global row {g} repeated or past {total}");
+            assert!(
+                g < total && at[g] == usize::MAX,
+                "global row {g} repeated or past {total}"
+            );
             at[g] = offset + r;
         }
         offset += block.len();

@@ -154,7 +154,10 @@ impl ActorNet {
     pub fn integrate_one_by_one(&self, h: Tensor<2>, groups: &[Group]) -> Tensor<2> {
         let mut rows: Vec<Tensor<2>> = h.clone().iter_dim(0).collect();
         let mut grouped = vec![false; rows.len()];
-        groups.iter().flat_map(|g| &g.members).for_each(|&m| grouped[m] = true);
+        groups
+            .iter()
+            .flat_map(|g| &g.members)
+            .for_each(|&m| grouped[m] = true);
         for (r, row) in rows.iter_mut().enumerate() {
             if !grouped[r] {
                 *row = self.alone(row.clone());
@@ -220,11 +223,18 @@ impl Critic {
     pub fn q_with(&self, obs: Tensor<2>, act: Tensor<2>, nb: Option<NeighbourInput>) -> Tensor<2> {
         let x = match nb {
             None => {
-                assert_eq!(self.slots, 0, "a neighbours critic needs its neighbours' observations and actions");
+                assert_eq!(
+                    self.slots, 0,
+                    "a neighbours critic needs its neighbours' observations and actions"
+                );
                 Tensor::cat(vec![obs, act], 1)
             }
             Some(nb) => {
-                assert_eq!(nb.mask.dims()[1], self.slots, "neighbour slots given vs the critic's");
+                assert_eq!(
+                    nb.mask.dims()[1],
+                    self.slots,
+                    "neighbour slots given vs the critic's"
+                );
                 Tensor::cat(vec![obs, act, nb.obs, nb.act, nb.mask], 1)
             }
         };

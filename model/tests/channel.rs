@@ -3,7 +3,9 @@
 
 mod common;
 
-use atoc_model::{ActorNet, CommPlan, Group, LoneRule, ModelConfig, cpu_device, export_named, tensor2, to_vec};
+use atoc_model::{
+    ActorNet, CommPlan, Group, LoneRule, ModelConfig, cpu_device, export_named, tensor2, to_vec,
+};
 use common::{max_abs_diff, rand_vec, rng, small_cfg};
 use rand::Rng;
 
@@ -65,9 +67,18 @@ fn plan_is_reusable_and_rows_outside_groups_follow_the_lone_rule() {
     let mut r = rng(3);
     let n = 6;
     for lone in [LoneRule::Channel, LoneRule::Identity] {
-        let cfg = ModelConfig { lone, ..small_cfg() };
+        let cfg = ModelConfig {
+            lone,
+            ..small_cfg()
+        };
         let actor = ActorNet::new(&cfg, 1, &device);
-        let h = tensor2(&rand_vec(&mut r, n * cfg.thought_dim), n, cfg.thought_dim, &device).mul_scalar(3.0);
+        let h = tensor2(
+            &rand_vec(&mut r, n * cfg.thought_dim),
+            n,
+            cfg.thought_dim,
+            &device,
+        )
+        .mul_scalar(3.0);
         let plan = CommPlan::groups(&[Group::from_members(vec![4, 1, 2])], n);
         let first = to_vec(actor.integrate(h.clone(), &plan));
         assert_eq!(first, to_vec(actor.integrate(h.clone(), &plan)), "{lone:?}");
@@ -80,16 +91,28 @@ fn plan_is_reusable_and_rows_outside_groups_follow_the_lone_rule() {
                 LoneRule::Channel => to_vec(actor.channel.run_single(h.clone().narrow(0, row, 1))),
                 LoneRule::Identity => hv[row * d..(row + 1) * d].to_vec(),
             };
-            let diff = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max);
+            let diff = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
             assert!(diff < 1e-6, "{lone:?} row {row}: {got:?} vs {want:?}");
         }
-        assert_ne!(first[d..2 * d], hv[d..2 * d], "a group member's thought changes");
+        assert_ne!(
+            first[d..2 * d],
+            hv[d..2 * d],
+            "a group member's thought changes"
+        );
         // With no groups at all, every row is lone; under `channel` its h̃ is an LSTM output like a
         // grouped row's, in (−1, 1), where h (ReLU, scaled by 3 here) is not.
         let none = to_vec(actor.integrate(h.clone(), &CommPlan::none()));
         let bounded = none.iter().all(|v| v.abs() < 1.0);
         assert_eq!(bounded, lone == LoneRule::Channel, "{lone:?}");
-        assert_eq!(none[0..d], first[0..d], "{lone:?}: a lone row is the same with or without others' groups");
+        assert_eq!(
+            none[0..d],
+            first[0..d],
+            "{lone:?}: a lone row is the same with or without others' groups"
+        );
     }
 }
 
@@ -240,11 +263,24 @@ fn bicnet_runs_each_segment_in_index_order_and_none_leaves_every_row_alone() {
     let want = actor.integrate_one_by_one(h.clone(), &groups);
     assert!(max_abs_diff(got, want) < 1e-5);
     assert_eq!(
-        max_abs_diff(actor.integrate(h.clone(), &CommPlan::none()), actor.alone(h.clone())),
+        max_abs_diff(
+            actor.integrate(h.clone(), &CommPlan::none()),
+            actor.alone(h.clone())
+        ),
         0.0
     );
-    let identity = ActorNet::new(&ModelConfig { lone: LoneRule::Identity, ..cfg }, 1, &device);
-    assert_eq!(max_abs_diff(identity.integrate(h.clone(), &CommPlan::none()), h), 0.0);
+    let identity = ActorNet::new(
+        &ModelConfig {
+            lone: LoneRule::Identity,
+            ..cfg
+        },
+        1,
+        &device,
+    );
+    assert_eq!(
+        max_abs_diff(identity.integrate(h.clone(), &CommPlan::none()), h),
+        0.0
+    );
 }
 
 #[test]

@@ -121,6 +121,11 @@ fn delta_q_is_zero_when_the_policy_ignores_the_channel() {
         Group::from_members(vec![0, 1, 2]),
         Group::from_members(vec![3, 4, 1]),
     ];
-    let dq = delta_q(&nets, tensor2(&obs, 6, cfg.obs_dim, &cpu_device()), &groups, None);
+    let dq = delta_q(
+        &nets,
+        tensor2(&obs, 6, cfg.obs_dim, &cpu_device()),
+        &groups,
+        None,
+    );
     assert_eq!(dq, vec![0.0, 0.0]);
 }

@@ -12,13 +12,18 @@ fn weights(seed: u64) -> Vec<NamedTensor> {
 }
 
 fn bits(t: &[NamedTensor]) -> Vec<u32> {
-    t.iter().flat_map(|t| t.data.iter().map(|v| v.to_bits())).collect()
+    t.iter()
+        .flat_map(|t| t.data.iter().map(|v| v.to_bits()))
+        .collect()
 }
 
 #[test]
 fn concurrent_builds_equal_their_single_threaded_twins() {
     let (twin_a, twin_b) = (bits(&weights(5)), bits(&weights(6)));
-    assert_ne!(twin_a, twin_b, "different seeds must give different networks");
+    assert_ne!(
+        twin_a, twin_b,
+        "different seeds must give different networks"
+    );
     let build_many = |seed: u64| move || (0..20).map(|_| bits(&weights(seed))).collect::<Vec<_>>();
     let (a, b, _noise) = std::thread::scope(|s| {
         let a = s.spawn(build_many(5));
@@ -33,8 +38,14 @@ fn concurrent_builds_equal_their_single_threaded_twins() {
         });
         (a.join().unwrap(), b.join().unwrap(), noise.join().unwrap())
     });
-    assert!(a.iter().all(|w| *w == twin_a), "seed 5 built differently under concurrency");
-    assert!(b.iter().all(|w| *w == twin_b), "seed 6 built differently under concurrency");
+    assert!(
+        a.iter().all(|w| *w == twin_a),
+        "seed 5 built differently under concurrency"
+    );
+    assert!(
+        b.iter().all(|w| *w == twin_b),
+        "seed 6 built differently under concurrency"
+    );
 }
 
 #[test]
@@ -51,9 +62,17 @@ fn parameters_follow_the_default_uniform_bounds() {
             }
             1.0 / (fan_in as f32).sqrt()
         };
-        assert!(t.data.iter().all(|v| v.abs() <= bound), "{} exceeds ±{bound}", t.name);
+        assert!(
+            t.data.iter().all(|v| v.abs() <= bound),
+            "{} exceeds ±{bound}",
+            t.name
+        );
         let spread = t.data.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-        assert!(t.data.len() < 4 || spread > 0.3 * bound, "{} looks degenerate: max |v| {spread}", t.name);
+        assert!(
+            t.data.len() < 4 || spread > 0.3 * bound,
+            "{} looks degenerate: max |v| {spread}",
+            t.name
+        );
     }
 }
 

@@ -147,7 +147,11 @@ fn safetensors_file_round_trip_and_prefix_split() {
     let header = std::str::from_utf8(&bytes[8..8 + n]).unwrap();
     assert!(header.contains("\"actor.encoder.l1.weight\"") && header.contains("\"F32\""));
 
-    let actor = import_named(ActorNet::new(&cfg, 2, &dev), &strip_prefix(&loaded, "actor")).unwrap();
+    let actor = import_named(
+        ActorNet::new(&cfg, 2, &dev),
+        &strip_prefix(&loaded, "actor"),
+    )
+    .unwrap();
     assert_eq!(
         export_named(&actor).len(),
         strip_prefix(&exported, "actor").len()

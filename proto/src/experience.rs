@@ -146,7 +146,9 @@ fn validate_neighbours(i: usize, step: &Step, n_agents: u32) -> Result<(), Proto
     if !len.is_multiple_of(n) || len / n > MAX_NEIGHBOUR_SLOTS {
         return Err(ProtoError::Invalid {
             field: format!("steps[{i}].neighbours"),
-            detail: format!("{len} entries: must be n_agents ({n}) × K with K in 0..={MAX_NEIGHBOUR_SLOTS}"),
+            detail: format!(
+                "{len} entries: must be n_agents ({n}) × K with K in 0..={MAX_NEIGHBOUR_SLOTS}"
+            ),
         });
     }
     let k = len / n;
@@ -154,7 +156,9 @@ fn validate_neighbours(i: usize, step: &Step, n_agents: u32) -> Result<(), Proto
         if j > n_agents || j as usize == at / k.max(1) {
             return Err(ProtoError::Invalid {
                 field: format!("steps[{i}].neighbours[{at}]"),
-                detail: format!("{j}: must be another agent's index < {n_agents}, or {n_agents} for an empty slot"),
+                detail: format!(
+                    "{j}: must be another agent's index < {n_agents}, or {n_agents} for an empty slot"
+                ),
             });
         }
     }

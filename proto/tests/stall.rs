@@ -7,7 +7,9 @@ mod common;
 use std::sync::Arc;
 use std::time::Duration;
 
-use atoc_proto::{MessageQueue, Weights, keys, put_message, reliable_publisher, wait_for_subscribers};
+use atoc_proto::{
+    MessageQueue, Weights, keys, put_message, reliable_publisher, wait_for_subscribers,
+};
 use common::*;
 use tokio::time::timeout;
 
@@ -53,4 +55,3 @@ async fn consumer_stalled_past_five_seconds_loses_nothing() {
     }
     sender.await.unwrap();
 }
-

@@ -19,7 +19,10 @@ pub fn atoc_bin() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
         let exe = std::env::current_exe().expect("test exe path");
-        let profile_dir = exe.parent().and_then(Path::parent).expect("target/<profile>/deps/<test>");
+        let profile_dir = exe
+            .parent()
+            .and_then(Path::parent)
+            .expect("target/<profile>/deps/<test>");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
         cmd.args(["build", "-q", "-p", "atoc-cli", "--bin", "atoc"]);
@@ -28,7 +31,9 @@ pub fn atoc_bin() -> PathBuf {
         }
         let target_dir = profile_dir.parent().expect("target dir");
         cmd.env("CARGO_TARGET_DIR", target_dir);
-        let st = cmd.status().expect("running cargo build for the atoc binary");
+        let st = cmd
+            .status()
+            .expect("running cargo build for the atoc binary");
         assert!(st.success(), "building the atoc binary failed");
         let bin = profile_dir.join("atoc");
         assert!(bin.is_file(), "{} missing after build", bin.display());
@@ -38,7 +43,11 @@ pub fn atoc_bin() -> PathBuf {
 }
 
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
 }
 
 /// A small navigation run that trains in seconds: 6 agents, tiny networks, short episodes.
@@ -101,7 +110,11 @@ impl Proc {
             .stderr(out)
             .spawn()
             .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        Proc { name: name.into(), child, log }
+        Proc {
+            name: name.into(),
+            child,
+            log,
+        }
     }
 
     pub fn signal(&self, sig: i32) {
@@ -118,7 +131,12 @@ impl Proc {
             if let Some(st) = self.child.try_wait().unwrap() {
                 return st;
             }
-            assert!(t.elapsed() < limit, "{} did not exit within {limit:?}\n{}", self.name, self.log_tail());
+            assert!(
+                t.elapsed() < limit,
+                "{} did not exit within {limit:?}\n{}",
+                self.name,
+                self.log_tail()
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -150,7 +168,12 @@ impl Run {
         let dir = tempfile::tempdir().unwrap();
         let config = dir.path().join("config.toml");
         std::fs::write(&config, small_config(name, &dir.path().join("run"), extra)).unwrap();
-        Run { name: name.into(), endpoint: format!("tcp/127.0.0.1:{}", free_port()), config, dir }
+        Run {
+            name: name.into(),
+            endpoint: format!("tcp/127.0.0.1:{}", free_port()),
+            config,
+            dir,
+        }
     }
 
     pub fn run_dir(&self) -> PathBuf {
@@ -166,7 +189,19 @@ impl Run {
 
     pub fn actor(&self, id: &str) -> Proc {
         let c = self.config.to_str().unwrap();
-        Proc::start(id, &["actor", "--config", c, "--id", id, "--connect", &self.endpoint], self.dir.path())
+        Proc::start(
+            id,
+            &[
+                "actor",
+                "--config",
+                c,
+                "--id",
+                id,
+                "--connect",
+                &self.endpoint,
+            ],
+            self.dir.path(),
+        )
     }
 }
 
@@ -184,11 +219,37 @@ pub struct Watch {
 
 impl Watch {
     pub fn new(run: &Run) -> Watch {
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build().unwrap();
-        let session = rt.block_on(atoc_proto::open_session(&SessionOptions::peer_connect(&run.endpoint))).unwrap();
-        let learner = rt.block_on(MessageQueue::subscribe(&session, &keys::learner_status(&run.name), 256)).unwrap();
-        let actors = rt.block_on(MessageQueue::subscribe(&session, &keys::actor_status_all(&run.name), 256)).unwrap();
-        let weights = rt.block_on(MessageQueue::subscribe(&session, &keys::weights_all(&run.name), 64)).unwrap();
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()
+            .unwrap();
+        let session = rt
+            .block_on(atoc_proto::open_session(&SessionOptions::peer_connect(
+                &run.endpoint,
+            )))
+            .unwrap();
+        let learner = rt
+            .block_on(MessageQueue::subscribe(
+                &session,
+                &keys::learner_status(&run.name),
+                256,
+            ))
+            .unwrap();
+        let actors = rt
+            .block_on(MessageQueue::subscribe(
+                &session,
+                &keys::actor_status_all(&run.name),
+                256,
+            ))
+            .unwrap();
+        let weights = rt
+            .block_on(MessageQueue::subscribe(
+                &session,
+                &keys::weights_all(&run.name),
+                64,
+            ))
+            .unwrap();
         Watch {
             rt,
             session,
@@ -218,7 +279,13 @@ impl Watch {
     }
 
     /// Polls until `cond` holds; panics with `what` and the learner log after `limit`.
-    pub fn until(&mut self, limit: Duration, what: &str, logs: &[&Proc], mut cond: impl FnMut(&Watch) -> bool) {
+    pub fn until(
+        &mut self,
+        limit: Duration,
+        what: &str,
+        logs: &[&Proc],
+        mut cond: impl FnMut(&Watch) -> bool,
+    ) {
         let t = Instant::now();
         loop {
             self.poll();
@@ -226,8 +293,15 @@ impl Watch {
                 return;
             }
             if t.elapsed() > limit {
-                let tails: Vec<String> = logs.iter().map(|p| format!("--- {} ---\n{}", p.name, p.log_tail())).collect();
-                panic!("timed out after {limit:?} waiting for: {what}\nlast learner status: {:?}\n{}", self.last_learner, tails.join("\n"));
+                let tails: Vec<String> = logs
+                    .iter()
+                    .map(|p| format!("--- {} ---\n{}", p.name, p.log_tail()))
+                    .collect();
+                panic!(
+                    "timed out after {limit:?} waiting for: {what}\nlast learner status: {:?}\n{}",
+                    self.last_learner,
+                    tails.join("\n")
+                );
             }
             std::thread::sleep(Duration::from_millis(50));
         }
@@ -239,7 +313,8 @@ impl Watch {
 
     /// Puts raw bytes on a key as a misbehaving client would.
     pub fn put_raw(&self, key: &str, bytes: Vec<u8>) {
-        self.rt.block_on(async { self.session.put(key, bytes).await.unwrap() });
+        self.rt
+            .block_on(async { self.session.put(key, bytes).await.unwrap() });
     }
 }
 

@@ -601,10 +601,18 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
         "the learner's weights queryable should answer"
     );
     // The monitor's last status may be a few ms older than what the queryable answered.
-    let newest = answers.iter().copied().filter(|&v| v != FORGED_VERSION).max().unwrap_or(0);
-    m.until(LONG, "a learner status as new as the queried weights", &logs, |m| {
-        m.learner().version >= newest
-    });
+    let newest = answers
+        .iter()
+        .copied()
+        .filter(|&v| v != FORGED_VERSION)
+        .max()
+        .unwrap_or(0);
+    m.until(
+        LONG,
+        "a learner status as new as the queried weights",
+        &logs,
+        |m| m.learner().version >= newest,
+    );
     assert!(
         answers
             .iter()
@@ -618,9 +626,12 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
         .get("a0")
         .expect("a0's status through the router")
         .version_in_use;
-    m.until(LONG, "a learner status as new as the version a0 runs", &logs, |m| {
-        m.learner().version >= in_use
-    });
+    m.until(
+        LONG,
+        "a learner status as new as the version a0 runs",
+        &logs,
+        |m| m.learner().version >= in_use,
+    );
     assert_ne!(in_use, FORGED_VERSION, "a0 runs the forged version");
 
     // Control: the same rogue session does reach the learner where actors may put, so the
