@@ -201,10 +201,7 @@ impl Rollout {
                 if (0..e).any(|env| self.t[env].is_multiple_of(self.settings.comm_period)) {
                     self.regroup(team, h, n, mode);
                 }
-                let global: Vec<Group> = (0..e)
-                    .flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n)))
-                    .collect();
-                CommPlan::groups(&global, e * n)
+                CommPlan::groups(&self.stacked_groups(team, n), e * n)
             }
         }
     }
@@ -225,6 +222,11 @@ impl Rollout {
                 .collect();
             self.groups[team][env] = form_groups(p, &initiators, &fields, self.settings.max_collaborators);
         }
+    }
+
+    /// The groups in force in every env, as rows of the stacked `[envs × n]` batch.
+    fn stacked_groups(&self, team: usize, n: usize) -> Vec<Group> {
+        (0..self.n_envs()).flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n))).collect()
     }
 
     /// Each agent's K nearest observed teammates in every env, `[envs][n_agents × K]`
@@ -251,9 +253,7 @@ impl Rollout {
     /// ΔQ of every group in force (the model's definition, noise-free), stored with the
     /// initiator's thought.
     fn record_delta_q(&mut self, team: usize, n: usize, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>) {
-        let global: Vec<Group> = (0..self.n_envs())
-            .flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n)))
-            .collect();
+        let global = self.stacked_groups(team, n);
         if global.is_empty() {
             return;
         }
