@@ -2,12 +2,15 @@
 //! groups, channel, OU noise), publishing experience and ΔQ over Zenoh and following the
 //! learner's weights. Also the deterministic test games behind `atoc eval`.
 
+pub mod core;
 pub mod eval;
 pub mod noise;
+pub mod pace;
 pub mod rollout;
 pub mod service;
 pub mod settings;
 
+pub use crate::core::{ActorCore, Outgoing};
 pub use rollout::{Mode, Rollout, TeamPolicy};
 pub use service::{ActorConfig, ActorSummary, run};
 pub use settings::{ActorSettings, InitiatorRule};

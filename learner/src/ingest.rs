@@ -16,6 +16,8 @@ pub enum Reject {
     UnknownTeam(String),
     #[error("shape mismatch: {0}")]
     Shape(String),
+    #[error("ΔQ backlog full: the oldest waiting batch was dropped")]
+    Backlog,
 }
 
 impl Reject {
@@ -24,6 +26,7 @@ impl Reject {
             Reject::Key(_) => "key",
             Reject::UnknownTeam(_) => "unknown_team",
             Reject::Shape(_) => "shape_mismatch",
+            Reject::Backlog => "delta_q_backlog",
         }
     }
 }
@@ -40,7 +43,6 @@ pub fn stream_of(key: &str, run: &str, msg_actor: &str) -> Result<(String, Strin
     Ok((k.team.to_string(), k.actor.to_string()))
 }
 
-/// The batch's steps as replay joint steps, after checking its sizes against the team's.
 /// The batch's steps as replay entries, if they fit the team: its sizes, and `slots` neighbour
 /// slots per agent when the team's critic reads neighbours (0: any sent are dropped).
 pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim: usize, slots: usize) -> Result<Vec<JointStep>, Reject> {

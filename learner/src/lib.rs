@@ -4,15 +4,18 @@
 pub mod allocator;
 pub mod batch;
 pub mod checkpoint;
+pub mod core;
 pub mod ingest;
 pub mod limiter;
 pub mod metrics;
 pub mod replay;
+pub mod senders;
 pub mod service;
 pub mod settings;
 mod targets;
 pub mod trainer;
 
-pub use service::{LearnerConfig, LearnerSummary, TeamSpec, run};
+pub use crate::core::{LearnerCore, TeamSpec, Work};
+pub use service::{LearnerConfig, LearnerSummary, run};
 pub use settings::LearnerSettings;
 pub use trainer::{AttentionLabels, AttentionStats, Hyper, TeamTrainer};

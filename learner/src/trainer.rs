@@ -153,32 +153,22 @@ impl TeamTrainer {
         atoc_model::on_compute_pool(|| self.update_here(batch))
     }
 
+    /// Algorithm 1's update, top to bottom: for each phase (agents without communication, then
+    /// agents with it), update the critic by minimising L(θ^Q), then the actor and through it
+    /// the channel along ∇J(θ^μ) and ∇J(θ^g); then move the targets, θ' = τθ + (1-τ)θ'.
     fn update_here(&mut self, batch: &PhaseBatches) -> UpdateStats {
         let phases = self.phases(batch);
-        let (lr_c, lr_a) = (self.hyper.lr_critic, self.hyper.lr_actor);
+        let mut steps = PhaseSteps {
+            critic: &mut self.critic,
+            opt_critic: &mut self.opt_critic,
+            lr_critic: self.hyper.lr_critic,
+            actor: &mut self.actor,
+            opt_actor: &mut self.opt_actor,
+            lr_actor: self.hyper.lr_actor,
+        };
         let mut stats = UpdateStats::default();
-        match phases.as_slice() {
-            [p] => {
-                let (c, q) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p);
-                let a = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, p);
-                stats.add(c, a, q);
-            }
-            [p1, p2] => {
-                let (c1, q1) = critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p1);
-                // Phase 1's actor step reads the critic as phase 1 left it; phase 2's critic step
-                // starts from that same critic and does not involve the actor. So the two are
-                // independent and run side by side: each fills the other's single-threaded
-                // stretches (element-wise ops, autodiff bookkeeping) with matmul work.
-                let frozen = self.critic.clone();
-                let (a1, (c2, q2)) = rayon::join(
-                    || actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &frozen, p1),
-                    || critic_step(&mut self.critic, &mut self.opt_critic, lr_c, p2),
-                );
-                let a2 = actor_step(&mut self.actor, &mut self.opt_actor, lr_a, &self.critic, p2);
-                stats.add(c1, a1, q1);
-                stats.add(c2, a2, q2);
-            }
-            _ => {}
+        for (critic_loss, q_mean, actor_loss) in steps.for_each_phase(&phases) {
+            stats.add(critic_loss, actor_loss, q_mean);
         }
         self.target_actor = soft_update(self.target_actor.clone(), &self.actor, self.hyper.tau);
         self.target_critic = soft_update(self.target_critic.clone(), &self.critic, self.hyper.tau);
@@ -331,6 +321,49 @@ struct Acted {
 struct GlobalActions {
     next: Tensor<2>,
     now: Tensor<2>,
+}
+
+/// The networks one update trains, with their optimisers.
+struct PhaseSteps<'a> {
+    critic: &'a mut Critic,
+    opt_critic: &'a mut ModuleOptimizer,
+    lr_critic: f64,
+    actor: &'a mut ActorNet,
+    opt_actor: &'a mut ModuleOptimizer,
+    lr_actor: f64,
+}
+
+impl PhaseSteps<'_> {
+    /// `for p in phases { critic step on p; actor step on p }`, returning (critic loss, mean Q,
+    /// actor loss) per phase, with phase k's actor step run beside phase k+1's critic step. That
+    /// changes no number: actor(k) reads the critic as critic(k) left it (a copy taken then), and
+    /// critic(k+1) does not read the actor. Side by side, each fills the other's single-threaded
+    /// stretches (element-wise ops, autodiff bookkeeping) with matmul work.
+    fn for_each_phase(&mut self, phases: &[Phase]) -> Vec<(f64, f64, f64)> {
+        let Self { critic, opt_critic, lr_critic, actor, opt_actor, lr_actor } = self;
+        let (lr_c, lr_a) = (*lr_critic, *lr_actor);
+        let mut out = Vec::with_capacity(phases.len());
+        // The phase whose actor step is due, the critic its critic step left, and that step's result.
+        let mut due: Option<(&Phase, Critic, (f64, f64))> = None;
+        for p in phases {
+            let critic_result = match due.take() {
+                None => critic_step(critic, opt_critic, lr_c, p),
+                Some((prev, critic_after_prev, (c, q))) => {
+                    let (a, result) = rayon::join(
+                        || actor_step(actor, opt_actor, lr_a, &critic_after_prev, prev),
+                        || critic_step(critic, opt_critic, lr_c, p),
+                    );
+                    out.push((c, q, a));
+                    result
+                }
+            };
+            due = Some((p, critic.clone(), critic_result));
+        }
+        if let Some((last, critic_after_last, (c, q))) = due {
+            out.push((c, q, actor_step(actor, opt_actor, lr_a, &critic_after_last, last)));
+        }
+        out
+    }
 }
 
 /// `f` on each of (at most two) items, the two side by side on the compute pool.
