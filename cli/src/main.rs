@@ -111,6 +111,9 @@ fn main() {
 }
 
 fn learner(a: LearnerArgs) -> Result<()> {
+    if !atoc_learner::allocator::keep_freed_memory() {
+        tracing::debug!("malloc thresholds not set (not glibc); updates pay for page faults");
+    }
     let cfg = a.config.resolve()?;
     let mut session = a.net.session()?;
     if session.mode == atoc_proto::Mode::Peer && session.listen.is_empty() && a.net.zenoh_config.is_none() {

@@ -18,7 +18,7 @@ pub struct PlotArgs {
     /// Moving-average window in episodes.
     #[arg(long, default_value_t = 20)]
     pub window: usize,
-    /// TTF font for labels (default: DejaVu Sans from the usual system places).
+    /// TTF font for labels (default: Noto Sans, built in).
     #[arg(long)]
     pub font: Option<PathBuf>,
 }
@@ -103,23 +103,16 @@ fn moving_average(p: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
     out
 }
 
+/// Registers the labels' font: `explicit` if given, else Noto Sans compiled into the binary.
 fn register_font(explicit: Option<&Path>) -> Result<()> {
-    const PLACES: [&str; 3] = [
-        "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-        "/usr/share/fonts/TTF/DejaVuSans.ttf",
-        "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    ];
-    let path = match explicit {
-        Some(p) => p.to_path_buf(),
-        None => PLACES.iter().map(PathBuf::from).find(|p| p.is_file()).with_context(|| {
-            format!("no font found in {PLACES:?}: install fonts-dejavu-core or pass --font FILE.ttf")
-        })?,
+    let bytes: &'static [u8] = match explicit {
+        // plotters keeps registered fonts for the whole process.
+        Some(p) => Box::leak(std::fs::read(p).with_context(|| format!("reading font {}", p.display()))?.into_boxed_slice()),
+        None => ttf_noto_sans::REGULAR,
     };
-    let bytes = std::fs::read(&path).with_context(|| format!("reading font {}", path.display()))?;
-    // plotters keeps registered fonts for the whole process.
-    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    let name = explicit.map_or("the built-in Noto Sans".to_string(), |p| p.display().to_string());
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
-        .map_err(|_| anyhow::anyhow!("{} is not a usable TTF font", path.display()))
+        .map_err(|_| anyhow::anyhow!("{name} is not a usable TTF font"))
 }
 
 fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Result<()> {
@@ -208,10 +201,7 @@ mod tests {
 
     #[test]
     fn writes_a_png() {
-        if register_font(None).is_err() {
-            eprintln!("no system font: skipping the PNG check");
-            return;
-        }
+        register_font(None).expect("the built-in font");
         let dir = tempfile::tempdir().unwrap();
         let mut ep = Series::new();
         ep.insert("return".into(), (0..50).map(|i| (i as f64, -(50 - i) as f64)).collect());

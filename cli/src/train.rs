@@ -15,6 +15,9 @@ use indicatif::{ProgressBar, ProgressStyle};
 use atoc_proto::{ActorStatus, LearnerStatus, MessageQueue, SessionOptions, keys};
 
 use crate::config::ConfigArgs;
+use nix::sys::signal::Signal;
+use nix::unistd::Pid;
+
 use crate::signals;
 
 #[derive(Debug, clap::Args)]
@@ -132,7 +135,7 @@ fn monitor(cfg: &crate::config::RunConfig, endpoint: &str, kids: &mut Children, 
     let code = loop {
         if stop.load(Ordering::Relaxed) && !forwarded {
             bar.println("stopping: asking the learner to checkpoint and exit");
-            signal(&kids.learner, libc::SIGINT);
+            signal(&kids.learner, Signal::SIGINT);
             forwarded = true;
         }
         if let Some(status) = kids.learner.try_wait()? {
@@ -219,21 +222,19 @@ fn progress_message(l: Option<&LearnerStatus>, actors: &BTreeMap<String, ActorSt
     s
 }
 
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: kill(2) on the pid of a child we own; no memory is shared.
-    unsafe {
-        libc::kill(child.id() as i32, sig);
-    }
+fn signal(child: &Child, sig: Signal) {
+    // A child that already exited is fine: there is nothing left to stop.
+    let _ = nix::sys::signal::kill(Pid::from_raw(child.id() as i32), sig);
 }
 
 /// Stops whatever still runs: the learner first (it checkpoints on SIGINT), then the actors.
 fn shutdown(kids: &mut Children) {
     if kids.learner.try_wait().ok().flatten().is_none() {
-        signal(&kids.learner, libc::SIGINT);
+        signal(&kids.learner, Signal::SIGINT);
         wait_or_kill(&mut kids.learner, Duration::from_secs(60));
     }
     for (_, c) in kids.actors.iter() {
-        signal(c, libc::SIGTERM);
+        signal(c, Signal::SIGTERM);
     }
     for (_, c) in kids.actors.iter_mut() {
         wait_or_kill(c, Duration::from_secs(10));

@@ -1,4 +1,6 @@
-//! Keeps glibc malloc from returning big blocks to the kernel between updates.
+//! Keeps glibc malloc from returning big blocks to the kernel between updates. Offered here, chosen
+//! by the binary (`atoc learner` calls it; the update bench does too, to measure what runs): the
+//! library never changes process-wide allocator settings on its own.
 //!
 //! Every burn-flex matmul output is a fresh zeroed allocation of up to a few MB. With glibc's
 //! defaults (blocks ≥ 128 KiB come from `mmap`, freed ones are unmapped at once) each update pays

@@ -143,9 +143,6 @@ pub fn run(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<LearnerSummary> 
     for t in &cfg.teams {
         t.model.validate().with_context(|| format!("team {}", t.name))?;
     }
-    if !crate::allocator::keep_freed_memory() {
-        tracing::debug!("malloc thresholds not set (not glibc); updates pay for page faults");
-    }
     let mut l = Learner::new(cfg)?;
     let reason = l.run_loop(&stop)?;
     let checkpoint = l.checkpoint()?;

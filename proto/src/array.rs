@@ -105,11 +105,7 @@ impl F32Array {
 pub(crate) fn le_bytes(data: &[f32]) -> Cow<'_, [u8]> {
     #[cfg(target_endian = "little")]
     {
-        // SAFETY: f32 has no padding and every byte of it is initialised; u8 has alignment 1;
-        // the length is exactly size_of_val(data) and the borrow keeps `data` alive.
-        Cow::Borrowed(unsafe {
-            std::slice::from_raw_parts(data.as_ptr().cast::<u8>(), std::mem::size_of_val(data))
-        })
+        Cow::Borrowed(bytemuck::cast_slice(data))
     }
     #[cfg(not(target_endian = "little"))]
     {
