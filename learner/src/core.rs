@@ -98,6 +98,9 @@ pub struct LearnerCore {
     teams: Vec<TeamSpec>,
     settings: LearnerSettings,
     trainers: Vec<TeamTrainer>,
+    /// The trainers as they were when their weights were last found finite: what a non-finite
+    /// update or attention step is rolled back to.
+    last_good: Vec<TeamTrainer>,
     replays: Vec<Replay>,
     limiter: Limiter,
     counters: Counters,
@@ -113,7 +116,7 @@ impl LearnerCore {
     /// Fresh networks for each team, seeded per team from `seed` as the actors seed theirs.
     pub fn new(run: &str, method: Method, teams: Vec<TeamSpec>, settings: LearnerSettings, seed: u64) -> Self {
         let dev = atoc_model::cpu_device();
-        let trainers = teams
+        let trainers: Vec<TeamTrainer> = teams
             .iter()
             .enumerate()
             .map(|(i, t)| {
@@ -126,6 +129,7 @@ impl LearnerCore {
             run: run.to_string(),
             method,
             limiter: Limiter::new(settings.updates_per_step, settings.slack_steps),
+            last_good: trainers.clone(),
             trainers,
             replays,
             teams,
@@ -140,8 +144,10 @@ impl LearnerCore {
         }
     }
 
-    /// Counters and limiter as a checkpoint left them (the networks are loaded into `trainers_mut`).
+    /// Counters and limiter as a checkpoint left them (load the networks with `trainers_mut`
+    /// first: they become the last good copy).
     pub fn restore(&mut self, s: &CheckpointState) {
+        self.last_good = self.trainers.clone();
         self.counters = Counters { updates: s.updates, version: s.version, env_steps: s.env_steps, episodes: s.episodes };
         self.limiter.restore(s.warmup_end);
     }
@@ -161,8 +167,29 @@ impl LearnerCore {
         }
     }
 
-    pub fn trainers(&self) -> &[TeamTrainer] {
+    /// The trainers, rolled back to the last good copy first if any weight is not finite:
+    /// what a checkpoint stores (a non-finite network is never written).
+    pub fn finite_trainers(&mut self) -> &[TeamTrainer] {
+        self.ensure_finite();
         &self.trainers
+    }
+
+    /// Checks every weight; keeps the trainers as the new good copy if all are finite, else rolls
+    /// back to the last good copy (counted as `non_finite_weights`). Returns the exports.
+    fn ensure_finite(&mut self) -> Vec<Vec<atoc_model::NamedTensor>> {
+        let exports: Vec<_> = self.trainers.iter().map(|t| t.export()).collect();
+        if exports.iter().flatten().all(|t| t.data.iter().all(|v| v.is_finite())) {
+            self.last_good = self.trainers.clone();
+            return exports;
+        }
+        self.roll_back("non_finite_weights");
+        self.trainers.iter().map(|t| t.export()).collect()
+    }
+
+    fn roll_back(&mut self, reason: &str) {
+        tracing::warn!("{reason}: rolling the networks back to their last finite copy");
+        *self.rejected.entry(reason.to_string()).or_default() += 1;
+        self.trainers = self.last_good.clone();
     }
 
     pub fn trainers_mut(&mut self) -> &mut [TeamTrainer] {
@@ -237,6 +264,8 @@ impl LearnerCore {
         if m.thought_dim as usize != want {
             return Err(Reject::Shape(format!("ΔQ thought_dim {} but team {} thinks in {want}", m.thought_dim, self.teams[ti].name)));
         }
+        ingest::within("thoughts", &m.thoughts.data, ingest::bounds::THOUGHT)?;
+        ingest::within("delta_q", &m.delta_q.data, ingest::bounds::DELTA_Q)?;
         if self.limiter.warming_up() {
             return Ok(()); // ΔQ from an untrained critic carries no signal yet
         }
@@ -264,14 +293,19 @@ impl LearnerCore {
         if !self.limiter.may_update(self.counters.env_steps, self.counters.updates) {
             return None;
         }
-        for ti in 0..self.trainers.len() {
-            let stats = self.update_team(ti);
-            self.interval.critic += stats.critic_loss;
-            self.interval.actor += stats.actor_loss;
-            self.interval.q += stats.q_mean;
+        let stats: Vec<UpdateStats> = (0..self.trainers.len()).map(|ti| self.update_team(ti)).collect();
+        // Counted as done either way, so the update ratio advances and no actor waits on it.
+        self.counters.updates += 1;
+        if stats.iter().any(|s| !(s.critic_loss.is_finite() && s.actor_loss.is_finite() && s.q_mean.is_finite())) {
+            self.roll_back("non_finite_update");
+            return Some(Work::Update);
+        }
+        for s in stats {
+            self.interval.critic += s.critic_loss;
+            self.interval.actor += s.actor_loss;
+            self.interval.q += s.q_mean;
             self.interval.team_updates += 1;
         }
-        self.counters.updates += 1;
         self.interval.updates += 1;
         Some(Work::Update)
     }
@@ -281,6 +315,10 @@ impl LearnerCore {
             let Some(stats) = self.trainers[p.team].train_attention(&p.thoughts, &p.delta_q) else {
                 continue; // empty or mis-sized: nothing to learn from
             };
+            if !stats.loss.is_finite() {
+                self.roll_back("non_finite_update");
+                continue;
+            }
             self.attention_updates += 1;
             self.interval.attention += stats.loss;
             self.interval.attention_n += 1;
@@ -298,12 +336,15 @@ impl LearnerCore {
     }
 
     /// The online networks of every team under a new version: what the service publishes.
+    /// Never non-finite: a network that went non-finite is rolled back first.
     pub fn weights(&mut self) -> Vec<Weights> {
+        let exports = self.ensure_finite();
         self.counters.version += 1;
         let v = self.counters.version;
         self.trainers
             .iter()
-            .map(|t| Weights::new(v, self.method.as_str(), &t.team, t.export().into_iter().map(to_wire).collect()))
+            .zip(exports)
+            .map(|(t, e)| Weights::new(v, self.method.as_str(), &t.team, e.into_iter().map(to_wire).collect()))
             .collect()
     }
 
@@ -361,6 +402,7 @@ mod tests {
     use atoc_proto::{F32Array, Message, Step, keys};
 
     use super::*;
+    use crate::trainer::Hyper;
 
     const N: usize = 3;
     const OBS: usize = 4;
@@ -383,7 +425,12 @@ mod tests {
     }
 
     fn core(warmup_episodes: u64) -> LearnerCore {
+        core_with(warmup_episodes, Hyper::default())
+    }
+
+    fn core_with(warmup_episodes: u64, hyper: Hyper) -> LearnerCore {
         let settings = LearnerSettings {
+            hyper,
             batch_rows: 6,
             replay_capacity: 100,
             warmup_episodes,
@@ -515,5 +562,46 @@ mod tests {
         let st = c.status(BTreeMap::new());
         assert_eq!(st.per_actor.len(), MAX_SENDERS);
         st.validate().expect("the status stays within the protocol's limits");
+    }
+
+    #[test]
+    fn extreme_finite_values_are_refused_before_they_reach_training() {
+        let mut c = core(1);
+        let mut b = batch("a0", 0, 2, true);
+        b.steps[1].obs.data[3] = 3.4e38;
+        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
+        let mut b = batch("a0", 0, 2, true);
+        b.steps[0].actions.data[0] = 1.5;
+        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
+        let mut b = batch("a0", 0, 2, true);
+        b.steps[0].rewards.data[2] = -1e9;
+        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true)).unwrap();
+        let mut dq = delta_q("a0", 4);
+        dq.delta_q.data[1] = -3.4e38;
+        let dq_key = keys::dq("r", "agents", "a0");
+        assert_eq!(c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(), "extreme_value");
+        let mut dq = delta_q("a0", 4);
+        dq.thoughts.data[5] = 1e20;
+        assert_eq!(c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(), "extreme_value");
+        assert_eq!(c.status(BTreeMap::new()).rejected["extreme_value"], 5);
+        assert_eq!(c.counters().env_steps, 2, "only the clean batch counted");
+    }
+
+    #[test]
+    fn updates_that_go_non_finite_are_rolled_back_and_never_published() {
+        // An absurd learning rate drives the weights to ±inf within a few Adam steps.
+        let mut c = core_with(1, Hyper { lr_critic: 1e38, lr_actor: 1e38, ..Hyper::default() });
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true)).unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 20, false)).unwrap();
+        let work = run_all(&mut c);
+        assert_eq!(work.len(), 20, "every owed update ran (or was skipped) and the ratio advanced");
+        for w in c.weights() {
+            assert!(w.tensors.iter().all(|t| t.data.iter().all(|v| v.is_finite())), "published weights are finite");
+        }
+        let rejected = c.status(BTreeMap::new()).rejected;
+        let rolled: u64 = ["non_finite_update", "non_finite_weights"].iter().filter_map(|r| rejected.get(*r)).sum();
+        assert!(rolled > 0, "the blow-up was seen and counted: {rejected:?}");
+        assert!(c.finite_trainers().iter().all(|t| t.export().iter().all(|n| n.data.iter().all(|v| v.is_finite()))));
     }
 }

@@ -18,6 +18,8 @@ pub enum Reject {
     Shape(String),
     #[error("ΔQ backlog full: the oldest waiting batch was dropped")]
     Backlog,
+    #[error("value outside its bound: {0}")]
+    Extreme(String),
 }
 
 impl Reject {
@@ -27,7 +29,28 @@ impl Reject {
             Reject::UnknownTeam(_) => "unknown_team",
             Reject::Shape(_) => "shape_mismatch",
             Reject::Backlog => "delta_q_backlog",
+            Reject::Extreme(_) => "extreme_value",
         }
+    }
+}
+
+/// Largest magnitude accepted per field (docs/protocol.md, "Value bounds"): far above anything a
+/// world or network produces, far below what overflows a squared error or an Adam moment in f32.
+/// Observations and rewards of the three worlds are of order 1 to 10; actions are clipped to [-1, 1];
+/// thoughts are ReLU outputs of a 256-wide layer; ΔQ is a difference of two Q values.
+pub mod bounds {
+    pub const OBSERVATION: f32 = 1e3;
+    pub const ACTION: f32 = 1.0;
+    pub const REWARD: f32 = 1e3;
+    pub const THOUGHT: f32 = 1e4;
+    pub const DELTA_Q: f32 = 1e3;
+}
+
+/// Refuses `values` if one lies outside `±bound` (the protocol already refused non-finite ones).
+pub fn within(field: &str, values: &[f32], bound: f32) -> Result<(), Reject> {
+    match values.iter().position(|v| v.abs() > bound) {
+        None => Ok(()),
+        Some(i) => Err(Reject::Extreme(format!("{field}[{i}] = {} is outside ±{bound}", values[i]))),
     }
 }
 
@@ -60,6 +83,12 @@ pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim
             b.actor,
             s.neighbour_slots(b.n_agents)
         )));
+    }
+    for s in &b.steps {
+        within("obs", &s.obs.data, bounds::OBSERVATION)?;
+        within("next_obs", &s.next_obs.data, bounds::OBSERVATION)?;
+        within("actions", &s.actions.data, bounds::ACTION)?;
+        within("rewards", &s.rewards.data, bounds::REWARD)?;
     }
     Ok(b.steps
         .iter()

@@ -383,7 +383,7 @@ impl Learner {
 
     fn checkpoint(&mut self) -> Result<PathBuf> {
         let state = self.core.checkpoint_state(self.cfg.config_json.clone());
-        let path = checkpoint::write(&self.cfg.run_dir.join("checkpoints"), &state, self.core.trainers())?;
+        let path = checkpoint::write(&self.cfg.run_dir.join("checkpoints"), &state, self.core.finite_trainers())?;
         self.last_checkpoint = Instant::now();
         Ok(path)
     }

@@ -102,6 +102,8 @@ impl UpdateStats {
     }
 }
 
+/// Clone is cheap (tensors are shared handles): the learner keeps the last finite copy.
+#[derive(Clone)]
 pub struct TeamTrainer {
     pub team: String,
     pub method: Method,
