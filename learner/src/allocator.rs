@@ -12,6 +12,7 @@ pub const THRESHOLD_BYTES: i32 = 256 << 20;
 
 /// Call once at process start, before the first update. Returns whether both settings took.
 /// A no-op returning `false` on platforms other than Linux with glibc.
+#[allow(unsafe_code)] // mallopt has no safe wrapper in libc or nix
 pub fn keep_freed_memory() -> bool {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {

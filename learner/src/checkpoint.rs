@@ -45,16 +45,38 @@ pub fn write(root: &Path, state: &CheckpointState, trainers: &[TeamTrainer]) -> 
     for t in trainers {
         write_team(&tmp, t).with_context(|| format!("writing team {} into {}", t.team, tmp.display()))?;
     }
+    sync_files_in(&tmp)?;
     let json = serde_json::to_vec_pretty(state)?;
     write_synced(&tmp.join(STATE), &json)?;
+    sync_dir(&tmp)?;
     let dst = root.join(&name);
-    if dst.exists() {
-        fs::remove_dir_all(&dst)?;
+    // A checkpoint of the same update count is replaced only once its successor is complete: it
+    // is moved aside, not deleted, until the new one is in place.
+    let aside = root.join(format!(".{name}.old-{}", std::process::id()));
+    let replaced = dst.exists();
+    if replaced {
+        fs::rename(&dst, &aside)?;
     }
     fs::rename(&tmp, &dst).with_context(|| format!("moving {} to {}", tmp.display(), dst.display()))?;
-    fs::File::open(root).and_then(|d| d.sync_all()).ok();
+    sync_dir(root)?;
+    if replaced {
+        fs::remove_dir_all(&aside)?;
+    }
     prune(root)?;
     Ok(dst)
+}
+
+/// fsync of every file in `dir` (burn writes its records without one).
+fn sync_files_in(dir: &Path) -> Result<()> {
+    for e in fs::read_dir(dir)? {
+        let p = e?.path();
+        fs::File::open(&p).and_then(|f| f.sync_all()).with_context(|| format!("syncing {}", p.display()))?;
+    }
+    Ok(())
+}
+
+fn sync_dir(dir: &Path) -> Result<()> {
+    fs::File::open(dir).and_then(|d| d.sync_all()).with_context(|| format!("syncing directory {}", dir.display()))
 }
 
 fn write_team(dir: &Path, t: &TeamTrainer) -> Result<()> {
@@ -107,6 +129,54 @@ pub fn read_state(dir: &Path) -> Result<CheckpointState> {
     let p = dir.join(STATE);
     let bytes = fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
     serde_json::from_slice(&bytes).with_context(|| format!("{} is not a valid checkpoint state", p.display()))
+}
+
+/// `--resume`: restores the trainers from the newest checkpoint under `root` that reads back,
+/// falling back to older ones (with a warning naming what was wrong) when the newest is truncated
+/// or corrupt. A checkpoint of another method, scenario or network sizes is refused outright,
+/// naming both (an older one would not fit either). `config` is this run's resolved config.
+pub fn resume(root: &Path, trainers: &mut [TeamTrainer], method: &str, config: &serde_json::Value) -> Result<(PathBuf, CheckpointState)> {
+    let all = list(root);
+    if all.is_empty() {
+        bail!("--resume: no checkpoint under {}", root.display());
+    }
+    let mut problems = Vec::new();
+    for dir in all.iter().rev() {
+        let state = match read_state(dir) {
+            Ok(s) => s,
+            Err(e) => {
+                problems.push(format!("{e:#}"));
+                continue;
+            }
+        };
+        check_fits(dir, &state, method, config)?;
+        match load(dir, trainers) {
+            Ok(s) => {
+                if !problems.is_empty() {
+                    tracing::warn!("resuming from the older checkpoint {}: newer ones are unreadable: {}", dir.display(), problems.join("; "));
+                }
+                return Ok((dir.clone(), s));
+            }
+            Err(e) => problems.push(format!("{e:#}")),
+        }
+    }
+    bail!("--resume: no readable checkpoint under {}: {}", root.display(), problems.join("; "))
+}
+
+/// The run being resumed must be the checkpoint's: same method, and the same `scenario` and `net`
+/// entries of the resolved config (checked where both configs have them).
+fn check_fits(dir: &Path, state: &CheckpointState, method: &str, config: &serde_json::Value) -> Result<()> {
+    if state.method != method {
+        bail!("checkpoint {} was trained with method {}, this run is {method}", dir.display(), state.method);
+    }
+    for key in ["scenario", "net"] {
+        if let (Some(was), Some(now)) = (state.config.get(key), config.get(key))
+            && was != now
+        {
+            bail!("checkpoint {} was trained with {key} = {was}, this run has {key} = {now}", dir.display());
+        }
+    }
+    Ok(())
 }
 
 /// Restores every trainer from `dir`; the teams must match the checkpoint's.

@@ -159,9 +159,7 @@ impl Learner {
         let mut core = LearnerCore::new(&cfg.run, cfg.method, cfg.teams.clone(), cfg.settings.clone(), cfg.seed);
         let ckpt_root = cfg.run_dir.join("checkpoints");
         if cfg.resume {
-            let dir = checkpoint::latest(&ckpt_root)
-                .with_context(|| format!("--resume: no checkpoint under {}", ckpt_root.display()))?;
-            let s = checkpoint::load(&dir, core.trainers_mut())?;
+            let (dir, s) = checkpoint::resume(&ckpt_root, core.trainers_mut(), cfg.method.as_str(), &cfg.config_json)?;
             core.restore(&s);
             tracing::info!(checkpoint = %dir.display(), updates = s.updates, "resumed");
         }

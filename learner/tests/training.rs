@@ -205,3 +205,54 @@ fn checkpoints_are_pruned_and_a_corrupt_one_is_a_clear_error() {
     let msg = format!("{:#}", checkpoint::load(&newest, &mut [trainer(Method::Ddpg)]).unwrap_err());
     assert!(msg.contains("state.json"), "{msg}");
 }
+
+fn state_at(updates: u64, method: &str, config: serde_json::Value) -> CheckpointState {
+    CheckpointState {
+        updates,
+        version: updates,
+        env_steps: 10 * updates,
+        episodes: updates,
+        warmup_end: Some(1),
+        method: method.into(),
+        teams: vec!["agents".into()],
+        config,
+    }
+}
+
+#[test]
+fn resume_falls_back_past_truncated_checkpoints_and_refuses_another_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = serde_json::json!({"scenario": {"n_agents": 6}, "net": {"thought_dim": 8}});
+    let t = trainer(Method::Atoc);
+    for u in 1..=3 {
+        checkpoint::write(dir.path(), &state_at(u, "atoc", cfg.clone()), std::slice::from_ref(&t)).unwrap();
+    }
+    let all = checkpoint::list(dir.path());
+    std::fs::write(all[2].join("agents.actor.bpk"), b"").unwrap(); // emptied on disk
+    let f = std::fs::OpenOptions::new().write(true).open(all[1].join("agents.critic.bpk")).unwrap();
+    f.set_len(10).unwrap(); // truncated
+    let mut into = [trainer(Method::Atoc)];
+    let (used, state) = checkpoint::resume(dir.path(), &mut into, "atoc", &cfg).unwrap();
+    assert_eq!(used, all[0]);
+    assert_eq!(state.updates, 1);
+    assert_eq!(into[0].export(), t.export());
+
+    let other = serde_json::json!({"scenario": {"n_agents": 100}, "net": {"thought_dim": 8}});
+    let msg = format!("{:#}", checkpoint::resume(dir.path(), &mut into, "atoc", &other).unwrap_err());
+    assert!(msg.contains("\"n_agents\":6") && msg.contains("\"n_agents\":100"), "names both: {msg}");
+    let msg = format!("{:#}", checkpoint::resume(dir.path(), &mut into, "ddpg", &cfg).unwrap_err());
+    assert!(msg.contains("method atoc") && msg.contains("ddpg"), "{msg}");
+}
+
+#[test]
+fn rewriting_a_checkpoint_of_the_same_update_count_keeps_one_in_place() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = trainer(Method::Ddpg);
+    let s = state_at(4, "ddpg", serde_json::Value::Null);
+    let first = checkpoint::write(dir.path(), &s, std::slice::from_ref(&t)).unwrap();
+    let again = checkpoint::write(dir.path(), &s, std::slice::from_ref(&t)).unwrap();
+    assert_eq!(first, again);
+    assert_eq!(checkpoint::list(dir.path()), vec![again]);
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
+    assert!(leftovers.is_empty(), "no temp or set-aside directory is left behind");
+}
