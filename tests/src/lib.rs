@@ -8,6 +8,9 @@ use std::time::{Duration, Instant};
 
 use atoc_proto::{ActorStatus, LearnerStatus, MessageQueue, SessionOptions, Weights, keys};
 
+/// How long a test waits for training to reach a stage before it fails.
+pub const LONG: Duration = Duration::from_secs(240);
+
 /// The e2e tests each start several processes; on 2 cores they run one at a time.
 pub fn serial() -> MutexGuard<'static, ()> {
     static LOCK: Mutex<()> = Mutex::new(());
@@ -40,6 +43,27 @@ pub fn atoc_bin() -> PathBuf {
         bin
     })
     .clone()
+}
+
+/// The repository root (the tests' files check the repository's own deploy files).
+pub fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ sits in the repository")
+        .to_path_buf()
+}
+
+pub fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+}
+
+/// The small runtime the tests' own Zenoh sessions run on.
+pub fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap()
 }
 
 pub fn free_port() -> u16 {
@@ -99,11 +123,19 @@ pub struct Proc {
 }
 
 impl Proc {
+    /// Starts `atoc <args>`, its output to `<log_dir>/<name>.log`.
     pub fn start(name: &str, args: &[&str], log_dir: &Path) -> Proc {
+        let mut cmd = Command::new(atoc_bin());
+        cmd.args(args);
+        Proc::spawn(name, cmd, log_dir)
+    }
+
+    /// Starts `cmd` (an `atoc` command with whatever working directory and environment the
+    /// caller gave it), its output to `<log_dir>/<name>.log`.
+    pub fn spawn(name: &str, mut cmd: Command, log_dir: &Path) -> Proc {
         let log = log_dir.join(format!("{name}.log"));
         let out = std::fs::File::create(&log).unwrap();
-        let child = Command::new(atoc_bin())
-            .args(args)
+        let child = cmd
             .env("RUST_LOG", "info,zenoh=warn")
             .stdin(Stdio::null())
             .stdout(out.try_clone().unwrap())
@@ -205,7 +237,8 @@ impl Run {
     }
 }
 
-/// The test's own view of the run over Zenoh.
+/// The test's own view of the run over Zenoh: as a peer of a [`Run`] ([`Watch::new`]), or
+/// through any session of the caller's ([`Watch::subscribe`]).
 pub struct Watch {
     pub rt: tokio::runtime::Runtime,
     pub session: atoc_proto::zenoh::Session,
@@ -214,39 +247,48 @@ pub struct Watch {
     weights: MessageQueue<Weights>,
     pub last_learner: Option<LearnerStatus>,
     pub last_actor: std::collections::BTreeMap<String, ActorStatus>,
+    /// The first and the latest weights seen.
     pub weights_seen: Vec<Weights>,
+    /// The version of every weights message seen, in order.
+    pub weights_versions: Vec<u64>,
 }
 
 impl Watch {
+    /// Joins `run` as a Zenoh peer.
     pub fn new(run: &Run) -> Watch {
-        let rt = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(1)
-            .enable_all()
-            .build()
-            .unwrap();
+        let rt = runtime();
         let session = rt
             .block_on(atoc_proto::open_session(&SessionOptions::peer_connect(
                 &run.endpoint,
             )))
             .unwrap();
+        Watch::subscribe(rt, session, &run.name)
+    }
+
+    /// Watches run `run` through `session`, which runs on `rt`.
+    pub fn subscribe(
+        rt: tokio::runtime::Runtime,
+        session: atoc_proto::zenoh::Session,
+        run: &str,
+    ) -> Watch {
         let learner = rt
             .block_on(MessageQueue::subscribe(
                 &session,
-                &keys::learner_status(&run.name),
+                &keys::learner_status(run),
                 256,
             ))
             .unwrap();
         let actors = rt
             .block_on(MessageQueue::subscribe(
                 &session,
-                &keys::actor_status_all(&run.name),
+                &keys::actor_status_all(run),
                 256,
             ))
             .unwrap();
         let weights = rt
             .block_on(MessageQueue::subscribe(
                 &session,
-                &keys::weights_all(&run.name),
+                &keys::weights_all(run),
                 64,
             ))
             .unwrap();
@@ -259,6 +301,7 @@ impl Watch {
             last_learner: None,
             last_actor: Default::default(),
             weights_seen: Vec::new(),
+            weights_versions: Vec::new(),
         }
     }
 
@@ -270,6 +313,7 @@ impl Watch {
             self.last_actor.insert(a.msg.actor.clone(), a.msg);
         }
         for w in self.weights.drain(64) {
+            self.weights_versions.push(w.msg.version);
             // Keep the first and the latest only: enough to compare, little memory.
             if self.weights_seen.len() == 2 {
                 self.weights_seen.pop();
@@ -309,6 +353,29 @@ impl Watch {
 
     pub fn learner(&self) -> &LearnerStatus {
         self.last_learner.as_ref().expect("a learner status")
+    }
+
+    /// Messages the learner has rejected, as its last status counts them.
+    pub fn rejected(&self) -> u64 {
+        self.learner().rejected.values().sum()
+    }
+
+    /// The team of the first weights seen.
+    pub fn team(&self) -> String {
+        self.weights_seen
+            .first()
+            .map(|w| w.team.clone())
+            .expect("weights seen")
+    }
+
+    /// What reached this watch on the weights keys and failed to decode, by reason.
+    pub fn weights_garbage(&self) -> std::collections::BTreeMap<String, u64> {
+        self.weights.rejected()
+    }
+
+    /// What reached this watch on the learner status key and failed to decode, by reason.
+    pub fn status_garbage(&self) -> std::collections::BTreeMap<String, u64> {
+        self.learner.rejected()
     }
 
     /// Puts raw bytes on a key as a misbehaving client would.

@@ -2,16 +2,7 @@
 
 use std::time::Duration;
 
-use atoc_tests::{Run, Watch, metrics, serial};
-
-const LONG: Duration = Duration::from_secs(240);
-
-fn team_of(w: &Watch) -> String {
-    w.weights_seen
-        .first()
-        .map(|w| w.team.clone())
-        .expect("weights seen")
-}
+use atoc_tests::{LONG, Run, Watch, metrics, serial};
 
 #[test]
 fn learner_and_two_actors_train_checkpoint_and_resume() {
@@ -151,7 +142,7 @@ fn learner_and_two_actors_train_checkpoint_and_resume() {
     let first_status_updates = w.learner().updates;
     assert!(first_status_updates >= saved_updates);
     drop((a0, a1, resumed));
-    let _ = team_of(&w);
+    let _ = w.team();
 }
 
 fn latest_checkpoint(run: &Run) -> std::path::PathBuf {
@@ -225,7 +216,7 @@ fn garbage_on_the_experience_key_is_rejected_and_training_goes_on() {
     w.until(LONG, "training", &[&learner, &a0], |w| {
         w.last_learner.as_ref().is_some_and(|l| l.updates >= 10) && !w.weights_seen.is_empty()
     });
-    let team = team_of(&w);
+    let team = w.team();
     w.put_raw(
         &atoc_proto::keys::experience(&run.name, &team, "mallory"),
         b"\x93\xa7garbage\xff".to_vec(),
