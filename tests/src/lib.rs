@@ -1,5 +1,9 @@
 //! Harness for the end-to-end tests: builds the `atoc` binary, starts learner and actor processes
 //! with a small config on a free loopback port, and watches them through a Zenoh session of its own.
+//! [`site`] lays out the deployment of deploy/README.md (a router with credentials and access
+//! control) for the tests that run through a router; [`Watch`] serves both.
+
+pub mod site;
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -238,7 +242,7 @@ impl Run {
 }
 
 /// The test's own view of the run over Zenoh: as a peer of a [`Run`] ([`Watch::new`]), or
-/// through any session of the caller's ([`Watch::subscribe`]).
+/// through a router with the read-only `monitor` credentials ([`site::Site::monitor`]).
 pub struct Watch {
     pub rt: tokio::runtime::Runtime,
     pub session: atoc_proto::zenoh::Session,
