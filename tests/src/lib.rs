@@ -5,6 +5,7 @@
 
 pub mod site;
 
+pub use nix::sys::signal::Signal;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::{Mutex, MutexGuard, OnceLock};
@@ -153,11 +154,9 @@ impl Proc {
         }
     }
 
-    pub fn signal(&self, sig: i32) {
-        // SAFETY: kill(2) on our own child's pid.
-        unsafe {
-            libc::kill(self.child.id() as i32, sig);
-        }
+    pub fn signal(&self, sig: Signal) {
+        // The process may have exited already; the tests check what happened next anyway.
+        let _ = nix::sys::signal::kill(nix::unistd::Pid::from_raw(self.child.id() as i32), sig);
     }
 
     /// Waits for exit; panics with the log tail if it takes longer than `limit`.

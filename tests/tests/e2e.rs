@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use atoc_tests::{LONG, Run, Watch, metrics, serial};
+use atoc_tests::{LONG, Run, Signal, Watch, metrics, serial};
 
 #[test]
 fn learner_and_two_actors_train_checkpoint_and_resume() {
@@ -100,7 +100,7 @@ fn learner_and_two_actors_train_checkpoint_and_resume() {
         last.version
     );
 
-    learner.signal(libc::SIGINT);
+    learner.signal(Signal::SIGINT);
     assert!(
         learner.wait(Duration::from_secs(60)).success(),
         "{}",
@@ -173,7 +173,7 @@ fn a_killed_actor_does_not_stop_training_and_a_restarted_one_joins() {
                 .is_some_and(|l| l.updates >= 20 && l.per_actor.len() == 2)
         },
     );
-    a1.signal(libc::SIGKILL);
+    a1.signal(Signal::SIGKILL);
     a1.wait(Duration::from_secs(10));
     // Batches a1 sent before it died may still sit in the learner's socket or queue. Let the
     // learner first take in a window of a0's later batches (it drains in arrival order), and only
