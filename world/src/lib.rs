@@ -32,6 +32,7 @@
 //! randomness is used only when an episode starts, and the same seed gives a bit-identical
 //! trajectory.
 
+mod check;
 pub mod config;
 pub mod grid;
 mod navigation;

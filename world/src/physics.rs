@@ -1,10 +1,49 @@
 //! MPE particle physics (openai `multiagent/core.py`): soft contacts and damped integration.
 
 use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
 
-use crate::config::PhysicsConfig;
+use crate::check::{Check, ConfigError};
 
 pub(crate) type V2 = Vector2<f32>;
+
+/// The MPE integration constants (openai `multiagent/core.py`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PhysicsConfig {
+    /// Time step, 0.1.
+    pub dt: f32,
+    /// Velocity damping per step, 0.25: `v <- v (1 - damping) + F/m dt`.
+    pub damping: f32,
+    /// Soft contact stiffness, 100.
+    pub contact_force: f32,
+    /// Soft contact margin `k`, 1e-3.
+    pub contact_margin: f32,
+}
+
+impl Default for PhysicsConfig {
+    fn default() -> Self {
+        Self {
+            dt: 0.1,
+            damping: 0.25,
+            contact_force: 100.0,
+            contact_margin: 1e-3,
+        }
+    }
+}
+
+impl PhysicsConfig {
+    /// Checks every field; `scope` is the scenario name that prefixes the field in errors.
+    pub(crate) fn validate(&self, scope: &str) -> Result<(), ConfigError> {
+        let c = Check { scope };
+        c.positive("physics.dt", self.dt)?;
+        if !(self.damping.is_finite() && (0.0..1.0).contains(&self.damping)) {
+            return Err(c.err("physics.damping", self.damping, "finite and in [0, 1)"));
+        }
+        c.non_negative("physics.contact_force", self.contact_force)?;
+        c.positive("physics.contact_margin", self.contact_margin)
+    }
+}
 
 /// Pairs farther apart than `r_a + r_b + CUTOFF_MARGINS * contact_margin` exert no force: the
 /// soft penetration there is below `k * e^-20`, i.e. under 1e-11 of the contact force.
