@@ -31,6 +31,11 @@
 //! Determinism: env `e` of a `VecWorld` seeded `s` draws from ChaCha8 seeded `s`, stream `e`;
 //! randomness is used only when an episode starts, and the same seed gives a bit-identical
 //! trajectory.
+//!
+//! Layout (docs/architecture.md, "World"): `world` and `vec_world` run episodes; `config` is
+//! the registry of scenarios; each scenario's config and rules live in its own file
+//! (`navigation`, `pushball`, `predator_prey`) and see only the view in `state`; below them
+//! sit `scenario` (the trait), `state`, `svg`, `grid`, `physics` and `check`.
 
 mod check;
 pub mod config;
@@ -40,6 +45,7 @@ pub mod physics;
 pub mod predator_prey;
 mod pushball;
 mod scenario;
+mod state;
 mod svg;
 mod vec_world;
 mod world;

@@ -1,114 +1,235 @@
-//! Cooperative navigation: agents spread over landmarks without colliding.
-//!
-//! Observation of agent i (`4 + 4*obs_agents + 4*obs_landmarks` f32, 32 at the defaults):
-//! `[vx, vy, px, py]`, then for each of the `obs_agents` nearest other agents (nearest first)
-//! `[dx, dy, dvx, dvy]` (its position and velocity minus agent i's), then for each of the
-//! `obs_landmarks` nearest landmarks `[dx, dy, dvx, dvy]` (landmarks are static, so
-//! `dv = -v_i`). Missing entries are zeros. The observable field is the observed agents.
-//!
-//! Reward: `-d` (distance to the nearest landmark) minus `collision_penalty` when the agent
-//! touches any other agent (`d < r_a + r_b`), after the step.
+//! Cooperative navigation: agents spread over landmarks without colliding. The observation
+//! layout and the reward are documented on [`NavigationConfig`].
 
-use crate::config::NavigationConfig;
-use crate::physics::V2;
-use crate::scenario::{uniform_in_square, write_field, write_own, write_rel};
-use crate::world::World;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
-pub(crate) struct Params {
-    obs_agents: usize,
-    obs_landmarks: usize,
-    penalty: f32,
-    obs_dim: usize,
+use crate::check::{Check, ConfigError, MAX_AGENTS, MAX_OBSERVED};
+use crate::physics::{Bodies, PhysicsConfig, V2};
+use crate::scenario::{Scenario, uniform_in_square, write_own, write_rel};
+use crate::state::{Layout, Outputs, State, Tally, Team};
+
+/// Cooperative navigation: N agents should occupy L landmarks without colliding.
+///
+/// Observation of agent i (`4 + 4*obs_agents + 4*obs_landmarks` f32, 32 at the defaults):
+/// `[vx, vy, px, py]`, then for each of the `obs_agents` nearest other agents (nearest first)
+/// `[dx, dy, dvx, dvy]` (its position and velocity minus agent i's), then for each of the
+/// `obs_landmarks` nearest landmarks `[dx, dy, dvx, dvy]` (landmarks are static: `dv = -v_i`).
+/// Missing entries are zeros. The observable field is the observed agents.
+///
+/// Reward after each step: `-d` (distance to the nearest landmark), minus `collision_penalty`
+/// when the agent touches another agent (`d < r_a + r_b`). Metrics: `mean_reward`,
+/// `collisions`, `occupied_pct` (see the crate docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct NavigationConfig {
+    /// Agents, 50 (the transfer test uses 100).
+    pub n_agents: usize,
+    /// Landmarks, 50 (at least 1: the reward is the distance to the nearest one).
+    pub n_landmarks: usize,
+    /// Agents and landmarks spawn uniformly in `[-arena, arena]^2`; 1.0.
+    pub arena: f32,
+    /// Agent radius, 0.05.
+    pub agent_radius: f32,
+    /// Landmark radius (drawn only; landmarks do not collide), 0.05.
+    pub landmark_radius: f32,
+    /// Agent mass, 1.
+    pub agent_mass: f32,
+    /// Action scale (MPE `accel`/sensitivity), 5.0.
+    pub accel: f32,
+    /// Speed limit; none by default.
+    pub max_speed: Option<f32>,
+    /// Nearest other agents in the observation (and the observable field), 3.
+    pub obs_agents: usize,
+    /// Nearest landmarks in the observation, 4.
+    pub obs_landmarks: usize,
+    /// Extra penalty for a step in which the agent touches another agent, 1.0.
+    pub collision_penalty: f32,
+    /// A landmark is occupied when an agent centre is within this distance, 0.1.
+    pub occupy_radius: f32,
+    /// Steps per episode, 50.
+    pub episode_len: usize,
+    /// MPE integration constants.
+    pub physics: PhysicsConfig,
 }
 
-impl From<&NavigationConfig> for Params {
-    fn from(c: &NavigationConfig) -> Self {
+impl Default for NavigationConfig {
+    fn default() -> Self {
         Self {
-            obs_agents: c.obs_agents,
-            obs_landmarks: c.obs_landmarks,
-            penalty: c.collision_penalty,
-            obs_dim: c.obs_dim(),
+            n_agents: 50,
+            n_landmarks: 50,
+            arena: 1.0,
+            agent_radius: 0.05,
+            landmark_radius: 0.05,
+            agent_mass: 1.0,
+            accel: 5.0,
+            max_speed: None,
+            obs_agents: 3,
+            obs_landmarks: 4,
+            collision_penalty: 1.0,
+            occupy_radius: 0.1,
+            episode_len: 50,
+            physics: PhysicsConfig::default(),
         }
     }
 }
 
-pub(crate) fn spawn(w: &mut World, c: &NavigationConfig) {
-    let b = &mut w.bodies;
-    b.clear();
-    for _ in 0..c.n_agents {
-        let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(p, c.agent_radius, Some(c.agent_mass), c.accel, c.max_speed);
+impl NavigationConfig {
+    /// Checks every field; the error names the first bad one and its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Check {
+            scope: "navigation",
+        };
+        c.count("n_agents", self.n_agents, 1, MAX_AGENTS)?;
+        c.count("n_landmarks", self.n_landmarks, 1, MAX_AGENTS)?;
+        c.positive("arena", self.arena)?;
+        c.positive("agent_radius", self.agent_radius)?;
+        c.positive("landmark_radius", self.landmark_radius)?;
+        c.positive("agent_mass", self.agent_mass)?;
+        c.non_negative("accel", self.accel)?;
+        c.max_speed("max_speed", self.max_speed)?;
+        c.count("obs_agents", self.obs_agents, 0, MAX_OBSERVED)?;
+        c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
+        c.non_negative("collision_penalty", self.collision_penalty)?;
+        c.non_negative("occupy_radius", self.occupy_radius)?;
+        c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
+        self.physics.validate("navigation")
     }
-    for _ in 0..c.n_landmarks {
-        let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(p, c.landmark_radius, None, 0.0, None);
+
+    /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and landmarks.
+    pub fn obs_dim(&self) -> usize {
+        4 + 4 * self.obs_agents + 4 * self.obs_landmarks
     }
-    b.n_agents = c.n_agents;
-    b.n_movable = c.n_agents;
-    w.landmarks = c.n_agents..c.n_agents + c.n_landmarks;
-    w.obstacles = 0..0;
 }
 
-pub(crate) fn observe_and_reward(w: &mut World, p: &Params) {
-    let (d, k) = (p.obs_dim, p.obs_agents);
-    let l0 = w.landmarks.start;
-    w.knn.reset(k);
-    // At least one landmark is searched: the reward needs the nearest.
-    w.knn2.reset(p.obs_landmarks.max(1));
-    let pos = &w.bodies.pos;
-    let vel = &w.bodies.vel;
-    for i in 0..w.bodies.n_agents {
-        let (pi, vi) = (pos[i], vel[i]);
-        let row = &mut w.obs[0][i * d..(i + 1) * d];
-        write_own(row, pi, vi);
-        w.grids[0].knn(pi, f32::INFINITY, i as u32, &mut w.knn);
-        let found = w.knn.as_slice();
-        for (s, &(_, j)) in found.iter().enumerate() {
-            write_rel(row, 4 + 4 * s, pi, vi, pos[j as usize], vel[j as usize]);
+/// `Tally::sums` slot: contact onsets between agent pairs.
+const ONSETS: usize = 0;
+
+impl Scenario for NavigationConfig {
+    fn name(&self) -> &'static str {
+        "navigation"
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        NavigationConfig::validate(self)
+    }
+
+    fn episode_len(&self) -> usize {
+        self.episode_len
+    }
+
+    fn physics(&self) -> &PhysicsConfig {
+        &self.physics
+    }
+
+    fn arena(&self) -> f32 {
+        self.arena
+    }
+
+    /// As many landmarks as agents: the paper's transfer test.
+    fn set_agents(&mut self, n: usize) {
+        self.n_agents = n;
+        self.n_landmarks = n;
+    }
+
+    fn teams(&self) -> Vec<Team> {
+        vec![Team {
+            name: "agents",
+            n_agents: self.n_agents,
+            obs_dim: self.obs_dim(),
+            field_slots: self.obs_agents,
+            radius: self.agent_radius,
+        }]
+    }
+
+    fn spawn(&self, rng: &mut ChaCha8Rng, b: &mut Bodies) -> Layout {
+        for _ in 0..self.n_agents {
+            let p = uniform_in_square(rng, self.arena);
+            b.push(
+                p,
+                self.agent_radius,
+                Some(self.agent_mass),
+                self.accel,
+                self.max_speed,
+            );
         }
-        let f = i * k..(i + 1) * k;
-        write_field(
-            &mut w.field_idx[0][f.clone()],
-            &mut w.field_dist[0][f],
-            &mut w.field_len[0][i],
-            found,
-        );
-        w.landmark_grid
-            .knn(pi, f32::INFINITY, u32::MAX, &mut w.knn2);
-        let lms = w.knn2.as_slice();
-        let at = 4 + 4 * k;
-        for (s, &(_, j)) in lms.iter().take(p.obs_landmarks).enumerate() {
-            write_rel(row, at + 4 * s, pi, vi, pos[l0 + j as usize], V2::zeros());
+        for _ in 0..self.n_landmarks {
+            let p = uniform_in_square(rng, self.arena);
+            b.push(p, self.landmark_radius, None, 0.0, None);
         }
-        let nearest = lms.first().map_or(0.0, |e| e.0.sqrt());
-        let hit = if w.touch_count[i] > 0 { p.penalty } else { 0.0 };
-        w.rewards[0][i] = -nearest - hit;
+        b.n_agents = self.n_agents;
+        b.n_movable = self.n_agents;
+        Layout {
+            landmarks: self.n_agents..self.n_agents + self.n_landmarks,
+            ..Layout::default()
+        }
     }
-}
 
-pub(crate) fn tally_step(w: &mut World) {
-    w.tally.onsets += w.count_onsets(|_, _| true);
-}
+    fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
+        let (d, k) = (self.obs_dim(), self.obs_agents);
+        let l0 = state.landmarks().start;
+        let [knn, knn_lm] = &mut out.knn;
+        knn.reset(k);
+        // At least one landmark is searched: the reward needs the nearest.
+        knn_lm.reset(self.obs_landmarks.max(1));
+        let (pos, vel) = (state.pos(), state.vel());
+        let (grid, landmark_grid) = (state.grid(0), state.landmark_grid());
+        for i in 0..state.n_agents() {
+            let (pi, vi) = (pos[i], vel[i]);
+            let row = &mut out.obs[0][i * d..(i + 1) * d];
+            write_own(row, pi, vi);
+            grid.knn(pi, f32::INFINITY, i as u32, knn);
+            let found = knn.as_slice();
+            for (slot, &(_, j)) in found.iter().enumerate() {
+                write_rel(row, 4 + 4 * slot, pi, vi, pos[j as usize], vel[j as usize]);
+            }
+            out.fields[0].set(i, found);
+            landmark_grid.knn(pi, f32::INFINITY, u32::MAX, knn_lm);
+            let lms = knn_lm.as_slice();
+            let at = 4 + 4 * k;
+            for (slot, &(_, j)) in lms.iter().take(self.obs_landmarks).enumerate() {
+                write_rel(
+                    row,
+                    at + 4 * slot,
+                    pi,
+                    vi,
+                    pos[l0 + j as usize],
+                    V2::zeros(),
+                );
+            }
+            let nearest = lms.first().map_or(0.0, |e| e.0.sqrt());
+            let hit = if state.touch_count(i) > 0 {
+                self.collision_penalty
+            } else {
+                0.0
+            };
+            out.rewards[0][i] = -nearest - hit;
+        }
+    }
 
-/// `mean_reward` (over agents and steps), `collisions` (contact onsets between agent pairs),
-/// `occupied_pct` (landmarks with an agent centre within `occupy_radius` at the end, in %).
-pub(crate) fn metrics(w: &World, c: &NavigationConfig) -> Vec<(&'static str, f64)> {
-    let r = c.occupy_radius;
-    let occupied = w
-        .landmark_positions()
-        .iter()
-        .filter(|&&l| {
-            let mut hit = false;
-            w.grids[0].for_each_within(l, r, |_, _| hit = true);
-            hit
-        })
-        .count();
-    vec![
-        ("mean_reward", w.tally.returns[0] / w.t.max(1) as f64),
-        ("collisions", w.tally.onsets as f64),
-        (
-            "occupied_pct",
-            100.0 * occupied as f64 / c.n_landmarks as f64,
-        ),
-    ]
+    fn tally_step(&self, state: &State, tally: &mut Tally) {
+        tally.sums[ONSETS] += state.count_onsets(|_, _| true) as f64;
+    }
+
+    /// `mean_reward` (over agents and steps), `collisions` (contact onsets between agent pairs),
+    /// `occupied_pct` (landmarks with an agent centre within `occupy_radius` at the end, in %).
+    fn metrics(&self, state: &State, tally: &Tally) -> Vec<(&'static str, f64)> {
+        let r = self.occupy_radius;
+        let occupied = state.pos()[state.landmarks()]
+            .iter()
+            .filter(|&&l| {
+                let mut hit = false;
+                state.grid(0).for_each_within(l, r, |_, _| hit = true);
+                hit
+            })
+            .count();
+        vec![
+            ("mean_reward", tally.returns[0] / state.t().max(1) as f64),
+            ("collisions", tally.sums[ONSETS]),
+            (
+                "occupied_pct",
+                100.0 * occupied as f64 / self.n_landmarks as f64,
+            ),
+        ]
+    }
 }

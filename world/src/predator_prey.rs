@@ -1,52 +1,138 @@
-//! Predator–prey: 60 slower predators (team 0) chase 20 faster prey (team 1) among static
-//! landmarks that both collide with.
-//!
-//! Observation of any agent (`4 + 4*obs_predators + 4*obs_prey + 2*obs_landmarks` f32, 40 at
-//! the defaults): `[vx, vy, px, py]`, the `obs_predators` nearest other predators and the
-//! `obs_prey` nearest other prey as `[dx, dy, dvx, dvy]`, then the `obs_landmarks` nearest
-//! landmarks as `[dx, dy]`; each block nearest first, missing entries zeros. The observable
-//! field of a predator is its observed predators, of a prey its observed prey.
-//!
-//! Rewards after the step, per touching predator–prey pair (`d < r_a + r_b`): the predator
-//! gets `+catch_reward`, the prey `-catch_reward`. Each prey also gets `-f(|x|/W) - f(|y|/W)`,
-//! `W` the arena half-width, with the paper's `f(a) = 0` for `a <= 0.9`, `10 (a - 0.9)` for
-//! `0.9 < a < 1`, `e^{2a - 2}` otherwise. The paper (like MPE's `simple_tag`, whose arena is
-//! `[-1, 1]^2`) applies `f` to the raw coordinate; with the arena scaled to `[-W, W]^2` we apply
-//! it to the coordinate relative to `W`, so the penalty starts at 90% of the way to the edge.
+//! Predator–prey: slower predators (team 0) chase faster prey (team 1) among static landmarks
+//! that both collide with. The observation layout and the rewards are documented on
+//! [`PredatorPreyConfig`].
 
-use crate::config::PredatorPreyConfig;
-use crate::physics::V2;
-use crate::scenario::{uniform_in_square, write_field, write_own, write_rel};
-use crate::world::World;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::check::{Check, ConfigError, MAX_AGENTS, MAX_OBSERVED};
+use crate::physics::{Bodies, PhysicsConfig, V2};
+use crate::scenario::{Scenario, uniform_in_square, write_own, write_rel};
+use crate::state::{Layout, Outputs, State, Tally, Team};
 
 /// Landmarks spawn in this fraction of the arena (MPE `simple_tag` uses 0.9 of [-1, 1]).
 const LANDMARK_SPAWN: f32 = 0.9;
+/// `Tally::sums` slots: predator–prey contact onsets, and touching predator–prey pair-steps.
+const CATCHES: usize = 0;
+const CONTACT_STEPS: usize = 1;
 
-pub(crate) struct Params {
-    n_pred: usize,
-    k_pred: usize,
-    k_prey: usize,
-    k_land: usize,
-    arena: f32,
-    catch_reward: f32,
-    obs_dim: usize,
+/// Predator–prey: slower predators chase faster prey among static landmarks; two teams.
+///
+/// Teams: 0 = predators, 1 = prey. Observation of any agent
+/// (`4 + 4*obs_predators + 4*obs_prey + 2*obs_landmarks` f32, 40 at the defaults):
+/// `[vx, vy, px, py]`, the `obs_predators` nearest other predators and the `obs_prey` nearest
+/// other prey as `[dx, dy, dvx, dvy]`, then the `obs_landmarks` nearest landmarks as `[dx, dy]`;
+/// each block nearest first, missing entries zeros. The observable field of a predator is its
+/// observed predators, of a prey its observed prey.
+///
+/// Rewards after each step, per touching predator–prey pair (`d < r_a + r_b`): the predator
+/// gets `+catch_reward`, the prey `-catch_reward`. Each prey also gets `-f(|x|/W) - f(|y|/W)`
+/// ([`boundary_penalty`]), `W` = `arena`: the paper's `f` is written for
+/// MPE's `[-1, 1]^2` arena, so with the arena scaled to `[-W, W]^2` it is applied to the
+/// coordinate relative to `W` (the penalty starts 90% of the way to the edge).
+/// Metrics: `predator_score`, `prey_score`, `catches`, `contact_steps`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PredatorPreyConfig {
+    /// Predators (team 0), 60.
+    pub n_predators: usize,
+    /// Prey (team 1), 20.
+    pub n_prey: usize,
+    /// Static colliding landmarks, 5.
+    pub n_landmarks: usize,
+    /// Arena half-width `W`, 2.0: agents spawn in `[-W, W]^2`, landmarks in `[-0.9W, 0.9W]^2`, and
+    /// the prey boundary penalty is applied to `|x|/W` and `|y|/W`.
+    pub arena: f32,
+    /// Predator radius, 0.075.
+    pub predator_radius: f32,
+    /// Predator action scale, 3.0.
+    pub predator_accel: f32,
+    /// Predator speed limit, 1.0.
+    pub predator_max_speed: Option<f32>,
+    /// Prey radius, 0.05.
+    pub prey_radius: f32,
+    /// Prey action scale, 4.0.
+    pub prey_accel: f32,
+    /// Prey speed limit, 1.3.
+    pub prey_max_speed: Option<f32>,
+    /// Mass of every agent, 1.
+    pub agent_mass: f32,
+    /// Landmark radius, 0.2.
+    pub landmark_radius: f32,
+    /// Nearest other predators in the observation, 5.
+    pub obs_predators: usize,
+    /// Nearest other prey in the observation, 3.
+    pub obs_prey: usize,
+    /// Nearest landmarks in the observation (rel pos only), 2.
+    pub obs_landmarks: usize,
+    /// A predator gains and a prey loses this per touching predator–prey pair per step, 10.
+    pub catch_reward: f32,
+    /// Steps per episode, 100.
+    pub episode_len: usize,
+    /// MPE integration constants.
+    pub physics: PhysicsConfig,
 }
 
-impl From<&PredatorPreyConfig> for Params {
-    fn from(c: &PredatorPreyConfig) -> Self {
+impl Default for PredatorPreyConfig {
+    fn default() -> Self {
         Self {
-            n_pred: c.n_predators,
-            k_pred: c.obs_predators,
-            k_prey: c.obs_prey,
-            k_land: c.obs_landmarks,
-            arena: c.arena,
-            catch_reward: c.catch_reward,
-            obs_dim: c.obs_dim(),
+            n_predators: 60,
+            n_prey: 20,
+            n_landmarks: 5,
+            arena: 2.0,
+            predator_radius: 0.075,
+            predator_accel: 3.0,
+            predator_max_speed: Some(1.0),
+            prey_radius: 0.05,
+            prey_accel: 4.0,
+            prey_max_speed: Some(1.3),
+            agent_mass: 1.0,
+            landmark_radius: 0.2,
+            obs_predators: 5,
+            obs_prey: 3,
+            obs_landmarks: 2,
+            catch_reward: 10.0,
+            episode_len: 100,
+            physics: PhysicsConfig::default(),
         }
     }
 }
 
-/// The paper's prey boundary penalty `f(a)` for one coordinate, `a = |x| / W`.
+impl PredatorPreyConfig {
+    /// Checks every field; the error names the first bad one and its allowed range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let c = Check {
+            scope: "predator_prey",
+        };
+        c.count("n_predators", self.n_predators, 1, MAX_AGENTS)?;
+        c.count("n_prey", self.n_prey, 1, MAX_AGENTS)?;
+        c.count("n_landmarks", self.n_landmarks, 0, MAX_AGENTS)?;
+        c.positive("arena", self.arena)?;
+        c.positive("predator_radius", self.predator_radius)?;
+        c.non_negative("predator_accel", self.predator_accel)?;
+        c.max_speed("predator_max_speed", self.predator_max_speed)?;
+        c.positive("prey_radius", self.prey_radius)?;
+        c.non_negative("prey_accel", self.prey_accel)?;
+        c.max_speed("prey_max_speed", self.prey_max_speed)?;
+        c.positive("agent_mass", self.agent_mass)?;
+        c.positive("landmark_radius", self.landmark_radius)?;
+        c.count("obs_predators", self.obs_predators, 0, MAX_OBSERVED)?;
+        c.count("obs_prey", self.obs_prey, 0, MAX_OBSERVED)?;
+        c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
+        c.non_negative("catch_reward", self.catch_reward)?;
+        c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
+        self.physics.validate("predator_prey")
+    }
+
+    /// Observation size (both teams): own vel + pos, predators and prey (rel pos + vel), landmarks
+    /// (rel pos).
+    pub fn obs_dim(&self) -> usize {
+        4 + 4 * self.obs_predators + 4 * self.obs_prey + 2 * self.obs_landmarks
+    }
+}
+
+/// The paper's prey boundary penalty `f(a)` for one coordinate, `a = |x| / W`: 0 for
+/// `a <= 0.9`, `10 (a - 0.9)` for `0.9 < a < 1`, `e^{2a - 2}` otherwise.
 pub fn boundary_penalty(a: f32) -> f32 {
     if a <= 0.9 {
         0.0
@@ -57,131 +143,172 @@ pub fn boundary_penalty(a: f32) -> f32 {
     }
 }
 
-pub(crate) fn spawn(w: &mut World, c: &PredatorPreyConfig) {
-    let b = &mut w.bodies;
-    b.clear();
-    for _ in 0..c.n_predators {
-        let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(
-            p,
-            c.predator_radius,
-            Some(c.agent_mass),
-            c.predator_accel,
-            c.predator_max_speed,
-        );
+impl Scenario for PredatorPreyConfig {
+    fn name(&self) -> &'static str {
+        "predator_prey"
     }
-    for _ in 0..c.n_prey {
-        let p = uniform_in_square(&mut w.rng, c.arena);
-        b.push(
-            p,
-            c.prey_radius,
-            Some(c.agent_mass),
-            c.prey_accel,
-            c.prey_max_speed,
-        );
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        PredatorPreyConfig::validate(self)
     }
-    for _ in 0..c.n_landmarks {
-        let p = uniform_in_square(&mut w.rng, LANDMARK_SPAWN * c.arena);
-        b.push(p, c.landmark_radius, None, 0.0, None);
+
+    fn episode_len(&self) -> usize {
+        self.episode_len
     }
-    let n = c.n_predators + c.n_prey;
-    b.n_agents = n;
-    b.n_movable = n;
-    w.landmarks = n..n + c.n_landmarks;
-    w.obstacles = w.landmarks.clone();
+
+    fn physics(&self) -> &PhysicsConfig {
+        &self.physics
+    }
+
+    fn arena(&self) -> f32 {
+        self.arena
+    }
+
+    /// The predators: the team whose communication the paper studies.
+    fn set_agents(&mut self, n: usize) {
+        self.n_predators = n;
+    }
+
+    fn teams(&self) -> Vec<Team> {
+        let team = |name, n_agents, field_slots, radius| Team {
+            name,
+            n_agents,
+            obs_dim: self.obs_dim(),
+            field_slots,
+            radius,
+        };
+        vec![
+            team(
+                "predators",
+                self.n_predators,
+                self.obs_predators,
+                self.predator_radius,
+            ),
+            team("prey", self.n_prey, self.obs_prey, self.prey_radius),
+        ]
+    }
+
+    fn spawn(&self, rng: &mut ChaCha8Rng, b: &mut Bodies) -> Layout {
+        for _ in 0..self.n_predators {
+            let p = uniform_in_square(rng, self.arena);
+            b.push(
+                p,
+                self.predator_radius,
+                Some(self.agent_mass),
+                self.predator_accel,
+                self.predator_max_speed,
+            );
+        }
+        for _ in 0..self.n_prey {
+            let p = uniform_in_square(rng, self.arena);
+            b.push(
+                p,
+                self.prey_radius,
+                Some(self.agent_mass),
+                self.prey_accel,
+                self.prey_max_speed,
+            );
+        }
+        for _ in 0..self.n_landmarks {
+            let p = uniform_in_square(rng, LANDMARK_SPAWN * self.arena);
+            b.push(p, self.landmark_radius, None, 0.0, None);
+        }
+        let n = self.n_predators + self.n_prey;
+        b.n_agents = n;
+        b.n_movable = n;
+        Layout {
+            landmarks: n..n + self.n_landmarks,
+            obstacles: n..n + self.n_landmarks,
+            ball: None,
+        }
+    }
+
+    fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
+        for team in 0..2 {
+            for i in state.team_ranges()[team].clone() {
+                self.observe(state, out, team, i);
+            }
+        }
+        self.reward(state, out);
+    }
+
+    fn tally_step(&self, state: &State, tally: &mut Tally) {
+        let catch =
+            |a: u32, b: u32| (a as usize) < self.n_predators && (b as usize) >= self.n_predators;
+        tally.sums[CATCHES] += state.count_onsets(catch) as f64;
+        let touching = state.touching().iter().filter(|&&(a, b)| catch(a, b));
+        tally.sums[CONTACT_STEPS] += touching.count() as f64;
+    }
+
+    /// `predator_score` / `prey_score` (per team, mean over agents of the episode's summed reward),
+    /// `catches` (onsets of predator–prey contact), `contact_steps` (touching predator–prey pairs
+    /// summed over steps: each is one +catch_reward for a predator).
+    fn metrics(&self, _state: &State, tally: &Tally) -> Vec<(&'static str, f64)> {
+        vec![
+            ("predator_score", tally.returns[0]),
+            ("prey_score", tally.returns[1]),
+            ("catches", tally.sums[CATCHES]),
+            ("contact_steps", tally.sums[CONTACT_STEPS]),
+        ]
+    }
 }
 
-pub(crate) fn observe_and_reward(w: &mut World, p: &Params) {
-    let d = p.obs_dim;
-    let l0 = w.landmarks.start;
-    let pos = &w.bodies.pos;
-    let vel = &w.bodies.vel;
-    for team in 0..2 {
-        let range = w.team_range[team].clone();
-        for i in range.clone() {
-            let local = i - range.start;
-            let (pi, vi) = (pos[i], vel[i]);
-            let row = &mut w.obs[team][local * d..(local + 1) * d];
-            write_own(row, pi, vi);
-            let mut at = 4;
-            for (other, k) in [(0, p.k_pred), (1, p.k_prey)] {
-                let base = w.team_range[other].start;
-                let exclude = if other == team {
-                    local as u32
-                } else {
-                    u32::MAX
-                };
-                w.knn.reset(k);
-                w.grids[other].knn(pi, f32::INFINITY, exclude, &mut w.knn);
-                let found = w.knn.as_slice();
-                for (s, &(_, j)) in found.iter().enumerate() {
-                    let j = base + j as usize;
-                    write_rel(row, at + 4 * s, pi, vi, pos[j], vel[j]);
-                }
-                if other == team {
-                    let f = local * k..(local + 1) * k;
-                    write_field(
-                        &mut w.field_idx[team][f.clone()],
-                        &mut w.field_dist[team][f],
-                        &mut w.field_len[team][local],
-                        found,
-                    );
-                }
-                at += 4 * k;
+impl PredatorPreyConfig {
+    /// Writes the observation and observable field of agent `i` (global index) of `team`.
+    fn observe(&self, state: &State, out: &mut Outputs, team: usize, i: usize) {
+        let d = self.obs_dim();
+        let (pos, vel) = (state.pos(), state.vel());
+        let local = i - state.team_ranges()[team].start;
+        let (pi, vi) = (pos[i], vel[i]);
+        let row = &mut out.obs[team][local * d..(local + 1) * d];
+        write_own(row, pi, vi);
+        let mut at = 4;
+        let knn = &mut out.knn[0];
+        for (other, k) in [(0, self.obs_predators), (1, self.obs_prey)] {
+            let base = state.team_ranges()[other].start;
+            let exclude = if other == team {
+                local as u32
+            } else {
+                u32::MAX
+            };
+            knn.reset(k);
+            state.grid(other).knn(pi, f32::INFINITY, exclude, knn);
+            let found = knn.as_slice();
+            for (slot, &(_, j)) in found.iter().enumerate() {
+                let j = base + j as usize;
+                write_rel(row, at + 4 * slot, pi, vi, pos[j], vel[j]);
             }
-            w.knn.reset(p.k_land);
-            w.landmark_grid.knn(pi, f32::INFINITY, u32::MAX, &mut w.knn);
-            for (s, &(_, j)) in w.knn.as_slice().iter().enumerate() {
-                let rel: V2 = pos[l0 + j as usize] - pi;
-                row[at + 2 * s] = rel.x;
-                row[at + 2 * s + 1] = rel.y;
+            if other == team {
+                out.fields[team].set(local, found);
+            }
+            at += 4 * k;
+        }
+        knn.reset(self.obs_landmarks);
+        state.landmark_grid().knn(pi, f32::INFINITY, u32::MAX, knn);
+        let l0 = state.landmarks().start;
+        for (slot, &(_, j)) in knn.as_slice().iter().enumerate() {
+            let rel: V2 = pos[l0 + j as usize] - pi;
+            row[at + 2 * slot] = rel.x;
+            row[at + 2 * slot + 1] = rel.y;
+        }
+    }
+
+    fn reward(&self, state: &State, out: &mut Outputs) {
+        let n_pred = self.n_predators;
+        out.rewards[0].fill(0.0);
+        let prey = state.team_ranges()[1].clone();
+        for (r, i) in out.rewards[1].iter_mut().zip(prey) {
+            let q = state.pos()[i];
+            *r = -boundary_penalty(q.x.abs() / self.arena)
+                - boundary_penalty(q.y.abs() / self.arena);
+        }
+        for &(a, b) in state.touching() {
+            let (a, b) = (a as usize, b as usize);
+            // Pairs are (a < b) and predators come first, so a cross pair is a predator a, prey b.
+            if a < n_pred && b >= n_pred {
+                out.rewards[0][a] += self.catch_reward;
+                out.rewards[1][b - n_pred] -= self.catch_reward;
             }
         }
     }
-    reward(w, p);
-}
-
-fn reward(w: &mut World, p: &Params) {
-    w.rewards[0].fill(0.0);
-    let prey = w.team_range[1].clone();
-    for (r, i) in w.rewards[1].iter_mut().zip(prey) {
-        let q = w.bodies.pos[i];
-        *r = -boundary_penalty(q.x.abs() / p.arena) - boundary_penalty(q.y.abs() / p.arena);
-    }
-    for &(a, b) in &w.contacts.touching {
-        let (a, b) = (a as usize, b as usize);
-        // Pairs are (a < b) and predators come first, so a cross pair is a predator a, prey b.
-        if a < p.n_pred && b >= p.n_pred {
-            w.rewards[0][a] += p.catch_reward;
-            w.rewards[1][b - p.n_pred] -= p.catch_reward;
-        }
-    }
-}
-
-fn is_catch(n_pred: usize) -> impl Fn(u32, u32) -> bool {
-    move |a, b| (a as usize) < n_pred && (b as usize) >= n_pred
-}
-
-pub(crate) fn tally_step(w: &mut World) {
-    let n_pred = w.team_range[0].len();
-    w.tally.onsets += w.count_onsets(is_catch(n_pred));
-    let catch = is_catch(n_pred);
-    w.tally.contact_steps += w
-        .contacts
-        .touching
-        .iter()
-        .filter(|&&(a, b)| catch(a, b))
-        .count() as u64;
-}
-
-/// `predator_score` / `prey_score` (per team, mean over agents of the episode's summed reward),
-/// `catches` (onsets of predator–prey contact), `contact_steps` (touching predator–prey pairs
-/// summed over steps: each is one +catch_reward for a predator).
-pub(crate) fn metrics(w: &World) -> Vec<(&'static str, f64)> {
-    vec![
-        ("predator_score", w.tally.returns[0]),
-        ("prey_score", w.tally.returns[1]),
-        ("catches", w.tally.onsets as f64),
-        ("contact_steps", w.tally.contact_steps as f64),
-    ]
 }

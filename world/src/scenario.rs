@@ -1,94 +1,56 @@
-//! Dispatch from a world to its scenario's rules, and helpers the scenarios share.
+//! The `Scenario` trait, which each scenario's config implements in its own file
+//! (`navigation.rs`, `pushball.rs`, `predator_prey.rs`), and helpers the scenarios share.
+//!
+//! A scenario sees only the view in `state.rs`, never `World` (docs/architecture.md, "World").
+//! The world calls it once per step or reset, never per agent, so the per-agent loops inside
+//! each scenario are plain static code.
 
 use rand::Rng;
+use rand_chacha::ChaCha8Rng;
 
-use crate::config::ScenarioConfig;
-use crate::physics::V2;
-use crate::world::{TeamSpec, World};
-use crate::{navigation, predator_prey, pushball};
+use crate::check::ConfigError;
+use crate::physics::{Bodies, PhysicsConfig, V2};
+use crate::state::{Layout, Outputs, State, Tally, Team};
+use crate::svg::Canvas;
 
-pub(crate) fn teams(cfg: &ScenarioConfig) -> Vec<TeamSpec> {
-    let team = |name: &str, n_agents, obs_dim| TeamSpec {
-        name: name.to_string(),
-        n_agents,
-        obs_dim,
-        act_dim: 2,
-    };
-    match cfg {
-        ScenarioConfig::Navigation(c) => vec![team("agents", c.n_agents, c.obs_dim())],
-        ScenarioConfig::Pushball(c) => vec![team("agents", c.n_agents, c.obs_dim())],
-        ScenarioConfig::PredatorPrey(c) => vec![
-            team("predators", c.n_predators, c.obs_dim()),
-            team("prey", c.n_prey, c.obs_dim()),
-        ],
-    }
-}
+/// The rules of one scenario, implemented by its config.
+pub(crate) trait Scenario {
+    /// The name `ScenarioConfig` serialises it under, e.g. `"navigation"`.
+    fn name(&self) -> &'static str;
 
-/// Slots of the observable field per agent, per team.
-pub(crate) fn field_sizes(cfg: &ScenarioConfig) -> Vec<usize> {
-    match cfg {
-        ScenarioConfig::Navigation(c) => vec![c.obs_agents],
-        ScenarioConfig::Pushball(c) => vec![c.obs_agents],
-        ScenarioConfig::PredatorPrey(c) => vec![c.obs_predators, c.obs_prey],
-    }
-}
+    /// Checks every field; the error names the first bad one and its allowed range.
+    fn validate(&self) -> Result<(), ConfigError>;
 
-/// Agent radius per team.
-pub(crate) fn team_radii(cfg: &ScenarioConfig) -> Vec<f32> {
-    match cfg {
-        ScenarioConfig::Navigation(c) => vec![c.agent_radius],
-        ScenarioConfig::Pushball(c) => vec![c.agent_radius],
-        ScenarioConfig::PredatorPrey(c) => vec![c.predator_radius, c.prey_radius],
-    }
-}
+    fn episode_len(&self) -> usize;
 
-pub(crate) fn spawn(w: &mut World) {
-    match w.cfg.clone() {
-        ScenarioConfig::Navigation(c) => navigation::spawn(w, &c),
-        ScenarioConfig::Pushball(c) => pushball::spawn(w, &c),
-        ScenarioConfig::PredatorPrey(c) => predator_prey::spawn(w, &c),
-    }
-}
+    fn physics(&self) -> &PhysicsConfig;
 
-pub(crate) fn on_episode_start(w: &mut World) {
-    if let ScenarioConfig::Pushball(_) = w.cfg {
-        pushball::on_episode_start(w);
-    }
-}
+    /// Half-width of the square the scenario spawns in (the drawn view).
+    fn arena(&self) -> f32;
 
-pub(crate) fn observe_and_reward(w: &mut World) {
-    // The configs are small and plain; matching on a reference would borrow all of `w`.
-    match &w.cfg {
-        ScenarioConfig::Navigation(c) => {
-            let p = navigation::Params::from(c);
-            navigation::observe_and_reward(w, &p)
-        }
-        ScenarioConfig::Pushball(c) => {
-            let p = pushball::Params::from(c);
-            pushball::observe_and_reward(w, &p)
-        }
-        ScenarioConfig::PredatorPrey(c) => {
-            let p = predator_prey::Params::from(c);
-            predator_prey::observe_and_reward(w, &p)
-        }
-    }
-}
+    /// Sets the size `--agents` asks for (the scenario's file says what it scales).
+    fn set_agents(&mut self, n: usize);
 
-pub(crate) fn tally_step(w: &mut World) {
-    match w.cfg {
-        ScenarioConfig::Navigation(_) => navigation::tally_step(w),
-        ScenarioConfig::Pushball(_) => pushball::tally_step(w),
-        ScenarioConfig::PredatorPrey(_) => predator_prey::tally_step(w),
-    }
-}
+    /// The teams, in the order observations, actions and rewards use.
+    fn teams(&self) -> Vec<Team>;
 
-pub(crate) fn metrics(w: &World) -> Vec<(String, f64)> {
-    let named = |m: Vec<(&str, f64)>| m.into_iter().map(|(k, v)| (k.to_string(), v)).collect();
-    match &w.cfg {
-        ScenarioConfig::Navigation(c) => named(navigation::metrics(w, c)),
-        ScenarioConfig::Pushball(_) => named(pushball::metrics(w)),
-        ScenarioConfig::PredatorPrey(_) => named(predator_prey::metrics(w)),
-    }
+    /// Fills the emptied `bodies` with an episode's first state: agents first, in team order.
+    fn spawn(&self, rng: &mut ChaCha8Rng, bodies: &mut Bodies) -> Layout;
+
+    /// Records what the episode's metrics compare against, once its first state is final.
+    fn on_episode_start(&self, _state: &State, _tally: &mut Tally) {}
+
+    /// Writes every observation, observable field and reward of the current state.
+    fn observe_and_reward(&self, state: &State, out: &mut Outputs);
+
+    /// Adds the step just taken to the scenario's episode sums.
+    fn tally_step(&self, state: &State, tally: &mut Tally);
+
+    /// The episode's metrics by name, at its end.
+    fn metrics(&self, state: &State, tally: &Tally) -> Vec<(&'static str, f64)>;
+
+    /// Draws what is the scenario's own, over the landmarks and under the edges and agents.
+    fn draw(&self, _state: &State, _canvas: &mut Canvas) {}
 }
 
 /// A point uniform in `[-half, half]^2`.
@@ -116,14 +78,4 @@ pub(crate) fn write_own(row: &mut [f32], p: V2, v: V2) {
     row[1] = v.y;
     row[2] = p.x;
     row[3] = p.y;
-}
-
-/// Records an agent's observable field (`idx`, `dist`: its `k` slots) from a k-nearest result.
-#[inline]
-pub(crate) fn write_field(idx: &mut [u32], dist: &mut [f32], len: &mut u32, found: &[(f32, u32)]) {
-    for (s, &(d2, j)) in found.iter().enumerate() {
-        idx[s] = j;
-        dist[s] = d2.sqrt();
-    }
-    *len = found.len() as u32;
 }
