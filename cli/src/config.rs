@@ -3,6 +3,7 @@
 //! Everything is validated before any process starts.
 
 use std::path::{Path, PathBuf};
+use std::sync::LazyLock;
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -180,9 +181,9 @@ pub struct ConfigArgs {
     /// Start from a preset: `paper` (the paper's settings) or `small` (navigation 10/10, learns in minutes).
     #[arg(long)]
     pub preset: Option<String>,
-    /// Scenario with the paper's settings: navigation, pushball or predator_prey.
+    /// Scenario with the paper's settings.
     #[arg(long)]
-    pub scenario: Option<String>,
+    pub scenario: Option<ScenarioName>,
     /// Number of agents (navigation: also the number of landmarks; predator_prey: predators).
     #[arg(long)]
     pub agents: Option<usize>,
@@ -221,11 +222,11 @@ impl ConfigArgs {
             (None, Some(p)) => RunConfig::preset(p)?,
             (None, None) => RunConfig::default(),
         };
-        if let Some(s) = &self.scenario {
-            c.scenario = ScenarioConfig::by_name(s)?;
+        if let Some(s) = self.scenario {
+            c.scenario = ScenarioConfig::by_name(s.0)?;
         }
         if let Some(n) = self.agents {
-            c.scenario = with_agents(&c.scenario, n);
+            c.scenario = c.scenario.with_agents(n);
         }
         if let Some(m) = &self.method {
             c.method = m.clone();
@@ -256,18 +257,22 @@ impl ConfigArgs {
     }
 }
 
-/// The scenario with `n` agents (navigation: and `n` landmarks, the paper's transfer test).
-pub fn with_agents(s: &ScenarioConfig, n: usize) -> ScenarioConfig {
-    let mut s = s.clone();
-    match &mut s {
-        ScenarioConfig::Navigation(c) => {
-            c.n_agents = n;
-            c.n_landmarks = n;
-        }
-        ScenarioConfig::Pushball(c) => c.n_agents = n,
-        ScenarioConfig::PredatorPrey(c) => c.n_predators = n,
+/// A `--scenario` value: a name from `ScenarioConfig::NAMES` (the TOML `scenario = ...` names),
+/// which `--help` lists. Taken from the world rather than spelled out again here, so a new
+/// scenario needs no change in the cli.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ScenarioName(&'static str);
+
+impl clap::ValueEnum for ScenarioName {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: LazyLock<Vec<ScenarioName>> =
+            LazyLock::new(|| ScenarioConfig::NAMES.map(ScenarioName).to_vec());
+        &ALL
     }
-    s
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.0))
+    }
 }
 
 #[cfg(test)]

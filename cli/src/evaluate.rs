@@ -10,7 +10,7 @@ use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_bas
 use atoc_actor::rollout::FinishedEpisode;
 use atoc_model::TeamNets;
 
-use crate::config::{ConfigArgs, RunConfig, with_agents};
+use crate::config::{ConfigArgs, RunConfig};
 
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
@@ -103,7 +103,7 @@ fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
         None => a.config.resolve()?,
     };
     if let Some(n) = a.config.agents {
-        cfg.scenario = with_agents(&cfg.scenario, n);
+        cfg.scenario = cfg.scenario.with_agents(n);
         cfg.scenario.validate()?;
     }
     Ok(cfg)
