@@ -8,7 +8,10 @@ use std::time::Instant;
 use anyhow::Result;
 
 use atoc_model::{Method, TeamNets, team_seed};
-use atoc_proto::{ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, LearnerStatus, Step, Weights};
+use atoc_proto::{
+    ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, LearnerStatus, Step,
+    Weights,
+};
 
 use crate::pace::Pace;
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamEnvStep, TeamPolicy};
@@ -53,10 +56,27 @@ impl ActorCore {
             .models
             .iter()
             .enumerate()
-            .map(|(i, m)| TeamPolicy { nets: TeamNets::new(m, team_seed(cfg.seed, i), &dev), cfg: m.clone(), version: 0 })
+            .map(|(i, m)| TeamPolicy {
+                nets: TeamNets::new(m, team_seed(cfg.seed, i), &dev),
+                cfg: m.clone(),
+                version: 0,
+            })
             .collect();
-        let rollout = Rollout::new(&cfg.scenario, policies, cfg.method, true, cfg.settings.clone(), cfg.seed, dev)?;
-        let team_names: Vec<String> = rollout.world.teams().iter().map(|t| t.name.clone()).collect();
+        let rollout = Rollout::new(
+            &cfg.scenario,
+            policies,
+            cfg.method,
+            true,
+            cfg.settings.clone(),
+            cfg.seed,
+            dev,
+        )?;
+        let team_names: Vec<String> = rollout
+            .world
+            .teams()
+            .iter()
+            .map(|t| t.name.clone())
+            .collect();
         let e = rollout.n_envs();
         Ok(Self {
             id: cfg.id.clone(),
@@ -86,7 +106,8 @@ impl ActorCore {
 
     /// Takes a learner status; returns a delivery warning to log, if one is due.
     pub fn on_learner_status(&mut self, s: LearnerStatus, now: Instant) -> Option<String> {
-        self.pace.on_status(s, now, self.summary.batches, self.waiting)
+        self.pace
+            .on_status(s, now, self.summary.batches, self.waiting)
     }
 
     /// Whether the actor must wait (no learner, or ahead of the limiter) instead of stepping.
@@ -99,9 +120,16 @@ impl ActorCore {
     /// this actor's method, team or networks.
     pub fn apply_weights(&mut self, w: Weights) -> Result<(), String> {
         if w.method != self.method.as_str() {
-            return Err(format!("weights of method {} (this actor runs {})", w.method, self.method));
+            return Err(format!(
+                "weights of method {} (this actor runs {})",
+                w.method, self.method
+            ));
         }
-        let t = self.team_names.iter().position(|n| *n == w.team).ok_or_else(|| format!("weights of unknown team {:?}", w.team))?;
+        let t = self
+            .team_names
+            .iter()
+            .position(|n| *n == w.team)
+            .ok_or_else(|| format!("weights of unknown team {:?}", w.team))?;
         let p = &mut self.rollout.policies[t];
         // Not `<=`: a learner restarted without --resume counts versions from 1 again, and its
         // weights must still be taken. One learner publishes in order, so "different" means "newer".
@@ -111,7 +139,11 @@ impl ActorCore {
         let tensors: Vec<atoc_model::NamedTensor> = w
             .tensors
             .into_iter()
-            .map(|t| atoc_model::NamedTensor { name: t.name, shape: t.shape.iter().map(|&d| d as usize).collect(), data: t.data })
+            .map(|t| atoc_model::NamedTensor {
+                name: t.name,
+                shape: t.shape.iter().map(|&d| d as usize).collect(),
+                data: t.data,
+            })
             .collect();
         p.nets = atoc_model::import_named(p.nets.clone(), &tensors)
             .map_err(|e| format!("weights v{} do not fit the networks: {e}", w.version))?;
@@ -178,7 +210,12 @@ impl ActorCore {
     /// An episode's ΔQ batches to send; its reports go into the next status.
     fn finish(&mut self, f: FinishedEpisode) -> Result<Vec<Outgoing>> {
         let mut sends = Vec::new();
-        for (team, dq) in f.delta_q.iter().enumerate().filter(|(_, dq)| !dq.delta_q.is_empty()) {
+        for (team, dq) in f
+            .delta_q
+            .iter()
+            .enumerate()
+            .filter(|(_, dq)| !dq.delta_q.is_empty())
+        {
             let d = self.rollout.policies[team].cfg.thought_dim as u32;
             let batch = DeltaQBatch {
                 schema: atoc_proto::SCHEMA,
@@ -232,8 +269,15 @@ impl ActorCore {
 
 fn to_wire(s: TeamEnvStep, rollout: &Rollout, team: usize) -> Step {
     let spec = &rollout.world.teams()[team];
-    let (n, od, ad) = (spec.n_agents as u32, spec.obs_dim as u32, spec.act_dim as u32);
-    let arr = |rows: u32, cols: u32, v: Vec<f32>| F32Array { shape: vec![rows, cols], data: v };
+    let (n, od, ad) = (
+        spec.n_agents as u32,
+        spec.obs_dim as u32,
+        spec.act_dim as u32,
+    );
+    let arr = |rows: u32, cols: u32, v: Vec<f32>| F32Array {
+        shape: vec![rows, cols],
+        data: v,
+    };
     Step {
         obs: arr(n, od, s.obs),
         actions: arr(n, ad, s.actions),
@@ -244,7 +288,10 @@ fn to_wire(s: TeamEnvStep, rollout: &Rollout, team: usize) -> Step {
         groups: s
             .groups
             .iter()
-            .map(|g| atoc_proto::Group { initiator: g.initiator as u32, members: g.members.iter().map(|&m| m as u32).collect() })
+            .map(|g| atoc_proto::Group {
+                initiator: g.initiator as u32,
+                members: g.members.iter().map(|&m| m as u32).collect(),
+            })
             .collect(),
         neighbours: s.neighbours,
     }

@@ -50,15 +50,29 @@ pub fn summarise(episodes: &[FinishedEpisode]) -> BTreeMap<String, MetricStats> 
         for (k, v) in &e.summary.metrics {
             cols.entry(k.clone()).or_default().push(*v);
         }
-        cols.entry("return".into()).or_default().push(e.summary.returns[0]);
-        cols.entry("comm_rate".into()).or_default().push(e.comm_rate[0]);
+        cols.entry("return".into())
+            .or_default()
+            .push(e.summary.returns[0]);
+        cols.entry("comm_rate".into())
+            .or_default()
+            .push(e.comm_rate[0]);
     }
     cols.into_iter()
         .map(|(k, v)| {
             let n = v.len() as f64;
             let mean = v.iter().sum::<f64>() / n;
-            let var = if v.len() > 1 { v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { 0.0 };
-            (k, MetricStats { mean, std: var.sqrt() })
+            let var = if v.len() > 1 {
+                v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+            } else {
+                0.0
+            };
+            (
+                k,
+                MetricStats {
+                    mean,
+                    std: var.sqrt(),
+                },
+            )
         })
         .collect()
 }
@@ -74,17 +88,30 @@ pub enum Baseline {
 }
 
 /// The same test games with uniformly random actions.
-pub fn play_random(scenario: &ScenarioConfig, episodes: usize, seed: u64) -> Result<Vec<FinishedEpisode>> {
+pub fn play_random(
+    scenario: &ScenarioConfig,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<FinishedEpisode>> {
     play_baseline(scenario, Baseline::Random, episodes, seed)
 }
 
 /// The same test games (same world seed as [`play`]) under a network-free baseline policy.
-pub fn play_baseline(scenario: &ScenarioConfig, baseline: Baseline, episodes: usize, seed: u64) -> Result<Vec<FinishedEpisode>> {
+pub fn play_baseline(
+    scenario: &ScenarioConfig,
+    baseline: Baseline,
+    episodes: usize,
+    seed: u64,
+) -> Result<Vec<FinishedEpisode>> {
     use rand::{Rng, SeedableRng};
     anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
     let mut world = atoc_world::VecWorld::new(scenario, episodes, seed)?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let sizes: Vec<usize> = world.teams().iter().map(|t| episodes * t.n_agents * t.act_dim).collect();
+    let sizes: Vec<usize> = world
+        .teams()
+        .iter()
+        .map(|t| episodes * t.n_agents * t.act_dim)
+        .collect();
     let mut done = Vec::with_capacity(episodes);
     while done.len() < episodes {
         let actions: Vec<Vec<f32>> = sizes
@@ -97,7 +124,12 @@ pub fn play_baseline(scenario: &ScenarioConfig, baseline: Baseline, episodes: us
         for (env, es) in world.step(&actions)?.envs.into_iter().enumerate() {
             if let Some(summary) = es.finished {
                 let teams = summary.returns.len();
-                done.push(FinishedEpisode { env, summary, comm_rate: vec![0.0; teams], delta_q: vec![Default::default(); teams] });
+                done.push(FinishedEpisode {
+                    env,
+                    summary,
+                    comm_rate: vec![0.0; teams],
+                    delta_q: vec![Default::default(); teams],
+                });
             }
         }
     }
@@ -107,7 +139,10 @@ pub fn play_baseline(scenario: &ScenarioConfig, baseline: Baseline, episodes: us
 
 /// Mean of `a − b` per metric over games paired by env (the same start state), with the
 /// half-width of its 95 % confidence interval (Student's t, n − 1 degrees of freedom).
-pub fn paired_differences(a: &[FinishedEpisode], b: &[FinishedEpisode]) -> BTreeMap<String, (f64, f64)> {
+pub fn paired_differences(
+    a: &[FinishedEpisode],
+    b: &[FinishedEpisode],
+) -> BTreeMap<String, (f64, f64)> {
     let by_env = |eps: &[FinishedEpisode]| {
         let mut v: Vec<FinishedEpisode> = eps.to_vec();
         v.sort_by_key(|e| e.env);
@@ -117,7 +152,10 @@ pub fn paired_differences(a: &[FinishedEpisode], b: &[FinishedEpisode]) -> BTree
     let mut cols: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (x, y) in a.iter().zip(&b) {
         debug_assert_eq!(x.env, y.env);
-        let (sx, sy) = (summarise(std::slice::from_ref(x)), summarise(std::slice::from_ref(y)));
+        let (sx, sy) = (
+            summarise(std::slice::from_ref(x)),
+            summarise(std::slice::from_ref(y)),
+        );
         for (k, v) in &sx {
             if let Some(w) = sy.get(k) {
                 cols.entry(k.clone()).or_default().push(v.mean - w.mean);
@@ -128,8 +166,15 @@ pub fn paired_differences(a: &[FinishedEpisode], b: &[FinishedEpisode]) -> BTree
         .map(|(k, d)| {
             let n = d.len() as f64;
             let mean = d.iter().sum::<f64>() / n;
-            let var = if d.len() > 1 { d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) } else { f64::NAN };
-            (k, (mean, t_975(d.len().saturating_sub(1)) * (var / n).sqrt()))
+            let var = if d.len() > 1 {
+                d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
+            } else {
+                f64::NAN
+            };
+            (
+                k,
+                (mean, t_975(d.len().saturating_sub(1)) * (var / n).sqrt()),
+            )
         })
         .collect()
 }
@@ -138,8 +183,9 @@ pub fn paired_differences(a: &[FinishedEpisode], b: &[FinishedEpisode]) -> BTree
 /// at the low end of each range (never narrower than the truth).
 fn t_975(df: usize) -> f64 {
     const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145, 2.131,
-        2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     match df {
         0 => f64::NAN,

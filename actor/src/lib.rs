@@ -11,8 +11,8 @@ pub mod service;
 pub mod settings;
 
 pub use crate::core::{ActorCore, Outgoing};
+/// The world crate, so the CLI can build scenarios without depending on it directly.
+pub use atoc_world as world;
 pub use rollout::{Mode, Rollout, TeamPolicy};
 pub use service::{ActorConfig, ActorSummary, run};
 pub use settings::{ActorSettings, InitiatorRule};
-/// The world crate, so the CLI can build scenarios without depending on it directly.
-pub use atoc_world as world;

@@ -13,7 +13,11 @@ pub struct OuNoise {
 
 impl OuNoise {
     pub fn new(dim: usize, theta: f32, sigma: f32) -> Self {
-        Self { theta, sigma, state: vec![0.0; dim] }
+        Self {
+            theta,
+            sigma,
+            state: vec![0.0; dim],
+        }
     }
 
     /// Resets the components in `range` (one env's agents) to the mean.
@@ -69,9 +73,15 @@ mod tests {
             })
             .collect();
         let mean = xs.iter().sum::<f32>() / xs.len() as f32;
-        let cov = xs.windows(2).map(|w| (w[0] - mean) * (w[1] - mean)).sum::<f32>();
+        let cov = xs
+            .windows(2)
+            .map(|w| (w[0] - mean) * (w[1] - mean))
+            .sum::<f32>();
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f32>();
         let rho = cov / var;
-        assert!((rho - 0.85).abs() < 0.05, "lag-1 autocorrelation {rho} should be 1-θ");
+        assert!(
+            (rho - 0.85).abs() < 0.05,
+            "lag-1 autocorrelation {rho} should be 1-θ"
+        );
     }
 }

@@ -56,7 +56,11 @@ impl Pace {
 
     /// Records a batch of the pacing team's stream as sent.
     pub fn sent(&mut self, seq: u64, steps: u64, now: Instant) {
-        self.inflight.push_back(InFlight { seq, steps, sent: now });
+        self.inflight.push_back(InFlight {
+            seq,
+            steps,
+            sent: now,
+        });
         if self.inflight.len() > MAX_INFLIGHT {
             self.inflight.pop_front();
         }
@@ -64,7 +68,13 @@ impl Pace {
 
     /// Takes a learner status. Returns a warning when the learner is visible but has counted
     /// none of this actor's batches for a while (`batches_sent` so far, `waiting` now).
-    pub fn on_status(&mut self, s: LearnerStatus, now: Instant, batches_sent: u64, waiting: bool) -> Option<String> {
+    pub fn on_status(
+        &mut self,
+        s: LearnerStatus,
+        now: Instant,
+        batches_sent: u64,
+        waiting: bool,
+    ) -> Option<String> {
         let got = s.per_actor.get(&self.actor).map_or(0, |c| c.batches);
         self.learner = Some((s, now));
         if got != self.delivered || batches_sent == 0 {
@@ -73,7 +83,9 @@ impl Pace {
             return None;
         }
         let quiet = now.duration_since(self.delivery_seen);
-        let recently_warned = self.last_warning.is_some_and(|t| now.duration_since(t) < WARN_EVERY);
+        let recently_warned = self
+            .last_warning
+            .is_some_and(|t| now.duration_since(t) < WARN_EVERY);
         if quiet <= DELIVERY_GRACE || waiting || recently_warned {
             return None;
         }
@@ -90,12 +102,16 @@ impl Pace {
     /// Whether to wait before the next step of `step_size` env steps: no fresh learner status is
     /// known, or the learner's count plus this actor's in-flight steps would pass what it allows.
     pub fn must_wait(&mut self, now: Instant, step_size: u64) -> bool {
-        let Some((s, seen)) = &self.learner else { return true };
+        let Some((s, seen)) = &self.learner else {
+            return true;
+        };
         if now.duration_since(*seen) > self.learner_timeout {
             return true;
         }
         let acked = s.per_actor.get(&self.actor).map(|c| c.last_seq);
-        self.inflight.retain(|b| acked.is_none_or(|last| b.seq > last) && now.duration_since(b.sent) < INFLIGHT_TTL);
+        self.inflight.retain(|b| {
+            acked.is_none_or(|last| b.seq > last) && now.duration_since(b.sent) < INFLIGHT_TTL
+        });
         let inflight: u64 = self.inflight.iter().map(|b| b.steps).sum();
         s.allowed_steps != u64::MAX && s.env_steps + inflight + step_size > s.allowed_steps
     }
@@ -116,7 +132,16 @@ mod tests {
 
     fn status(env_steps: u64, allowed: u64, last_seq: Option<u64>, batches: u64) -> LearnerStatus {
         let per_actor = last_seq
-            .map(|s| BTreeMap::from([("a0".to_string(), ActorCounts { batches, steps: env_steps, last_seq: s })]))
+            .map(|s| {
+                BTreeMap::from([(
+                    "a0".to_string(),
+                    ActorCounts {
+                        batches,
+                        steps: env_steps,
+                        last_seq: s,
+                    },
+                )])
+            })
             .unwrap_or_default();
         LearnerStatus {
             schema: atoc_proto::SCHEMA,
@@ -143,8 +168,14 @@ mod tests {
         let mut p = Pace::new("a0", Duration::from_secs(5), t0);
         assert!(p.must_wait(t0, 4), "no learner status yet");
         p.on_status(status(0, u64::MAX, None, 0), t0, 0, true);
-        assert!(!p.must_wait(t0 + Duration::from_secs(1), 4), "warm-up: unbounded");
-        assert!(p.must_wait(t0 + Duration::from_secs(6), 4), "status older than the timeout");
+        assert!(
+            !p.must_wait(t0 + Duration::from_secs(1), 4),
+            "warm-up: unbounded"
+        );
+        assert!(
+            p.must_wait(t0 + Duration::from_secs(6), 4),
+            "status older than the timeout"
+        );
     }
 
     #[test]
@@ -158,7 +189,11 @@ mod tests {
         assert!(p.must_wait(t0, 4));
         // The learner counted seq 4 and 5 (50 steps) and allows no more yet.
         p.on_status(status(150, 200, Some(5), 6), t0, 8, true);
-        assert_eq!(p.in_flight_steps(), 100, "acknowledgement is applied when deciding");
+        assert_eq!(
+            p.in_flight_steps(),
+            100,
+            "acknowledgement is applied when deciding"
+        );
         assert!(p.must_wait(t0, 4));
         assert_eq!(p.in_flight_steps(), 50);
         p.on_status(status(150, 260, Some(5), 6), t0, 8, true);
@@ -175,7 +210,10 @@ mod tests {
         assert!(p.must_wait(t0 + Duration::from_secs(1), 4));
         let later = t0 + INFLIGHT_TTL + Duration::from_secs(1);
         p.on_status(status(100, 150, Some(3), 4), later, 6, true);
-        assert!(!p.must_wait(later, 4), "expired in-flight batches no longer hold the actor");
+        assert!(
+            !p.must_wait(later, 4),
+            "expired in-flight batches no longer hold the actor"
+        );
         assert_eq!(p.in_flight_steps(), 0);
     }
 
@@ -183,10 +221,24 @@ mod tests {
     fn warns_once_when_the_learner_counts_nothing_of_this_actor() {
         let t0 = Instant::now();
         let mut p = Pace::new("a0", Duration::from_secs(60), t0);
-        assert!(p.on_status(status(0, u64::MAX, None, 0), t0, 3, false).is_none());
+        assert!(
+            p.on_status(status(0, u64::MAX, None, 0), t0, 3, false)
+                .is_none()
+        );
         let late = t0 + DELIVERY_GRACE + Duration::from_secs(1);
-        let w = p.on_status(status(0, u64::MAX, None, 0), late, 30, false).expect("a warning");
+        let w = p
+            .on_status(status(0, u64::MAX, None, 0), late, 30, false)
+            .expect("a warning");
         assert!(w.contains("access control"), "{w}");
-        assert!(p.on_status(status(0, u64::MAX, None, 0), late + Duration::from_secs(1), 31, false).is_none(), "rate-limited");
+        assert!(
+            p.on_status(
+                status(0, u64::MAX, None, 0),
+                late + Duration::from_secs(1),
+                31,
+                false
+            )
+            .is_none(),
+            "rate-limited"
+        );
     }
 }

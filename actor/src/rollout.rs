@@ -4,8 +4,8 @@
 //! steps ready to publish.
 
 use burn::tensor::{Device, Tensor};
-use rand::rngs::StdRng;
 use rand::SeedableRng;
+use rand::rngs::StdRng;
 
 use atoc_model::{CommPlan, Group, Method, ModelConfig, TeamNets, form_groups, tensor2, to_vec};
 use atoc_world::{EpisodeSummary, ScenarioConfig, VecWorld};
@@ -120,10 +120,22 @@ impl Rollout {
         }
         let e = world.n_envs();
         Ok(Self {
-            noise: teams.iter().map(|t| OuNoise::new(e * t.n_agents * t.act_dim, settings.ou_theta, settings.ou_sigma)).collect(),
+            noise: teams
+                .iter()
+                .map(|t| {
+                    OuNoise::new(
+                        e * t.n_agents * t.act_dim,
+                        settings.ou_theta,
+                        settings.ou_sigma,
+                    )
+                })
+                .collect(),
             groups: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
             comm_agent_steps: teams.iter().map(|_| vec![0; e]).collect(),
-            dq: teams.iter().map(|_| vec![DeltaQSamples::default(); e]).collect(),
+            dq: teams
+                .iter()
+                .map(|_| vec![DeltaQSamples::default(); e])
+                .collect(),
             neighbours: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
             t: vec![0; e],
             rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
@@ -213,20 +225,29 @@ impl Rollout {
                 continue;
             }
             let p = &probs[env * n..(env + 1) * n];
-            let initiators = self.settings.initiators(p, mode == Mode::Train, &mut self.rng);
+            let initiators = self
+                .settings
+                .initiators(p, mode == Mode::Train, &mut self.rng);
             let fields: Vec<Vec<(usize, f32)>> = self
                 .world
                 .fields(env, team)
                 .into_iter()
                 .map(|f| f.into_iter().map(|nb| (nb.index, nb.dist)).collect())
                 .collect();
-            self.groups[team][env] = form_groups(p, &initiators, &fields, self.settings.max_collaborators);
+            self.groups[team][env] =
+                form_groups(p, &initiators, &fields, self.settings.max_collaborators);
         }
     }
 
     /// The groups in force in every env, as rows of the stacked `[envs × n]` batch.
     fn stacked_groups(&self, team: usize, n: usize) -> Vec<Group> {
-        (0..self.n_envs()).flat_map(|env| self.groups[team][env].iter().map(move |g| offset(g, env * n))).collect()
+        (0..self.n_envs())
+            .flat_map(|env| {
+                self.groups[team][env]
+                    .iter()
+                    .map(move |g| offset(g, env * n))
+            })
+            .collect()
     }
 
     /// Each agent's K nearest observed teammates in every env, `[envs][n_agents × K]`
@@ -252,7 +273,14 @@ impl Rollout {
 
     /// ΔQ of every group in force (the model's definition, noise-free), stored with the
     /// initiator's thought.
-    fn record_delta_q(&mut self, team: usize, n: usize, obs: &Tensor<2>, h: &Tensor<2>, h_tilde: &Tensor<2>) {
+    fn record_delta_q(
+        &mut self,
+        team: usize,
+        n: usize,
+        obs: &Tensor<2>,
+        h: &Tensor<2>,
+        h_tilde: &Tensor<2>,
+    ) {
         let global = self.stacked_groups(team, n);
         if global.is_empty() {
             return;
@@ -262,29 +290,53 @@ impl Rollout {
         let nb = (k > 0).then(|| {
             // Env-local indices to rows of the stacked batch; empty slots to `rows`.
             let index = (0..self.n_envs())
-                .flat_map(|env| self.neighbours[team][env].iter().map(move |&j| if j as usize >= n { rows } else { env * n + j as usize }))
+                .flat_map(|env| {
+                    self.neighbours[team][env].iter().map(move |&j| {
+                        if j as usize >= n {
+                            rows
+                        } else {
+                            env * n + j as usize
+                        }
+                    })
+                })
                 .collect();
             atoc_model::Neighbourhood::new(k, rows, index)
         });
-        let dq = atoc_model::delta_q_given(&self.policies[team].nets, obs, h, h_tilde, &global, nb.as_ref());
+        let dq = atoc_model::delta_q_given(
+            &self.policies[team].nets,
+            obs,
+            h,
+            h_tilde,
+            &global,
+            nb.as_ref(),
+        );
         let h_rows = to_vec(h.clone());
         let d = self.policies[team].cfg.thought_dim;
         for (g, dq) in global.iter().zip(dq) {
             let (env, row) = (g.initiator / n, g.initiator);
             let acc = &mut self.dq[team][env];
-            acc.thoughts.extend_from_slice(&h_rows[row * d..(row + 1) * d]);
+            acc.thoughts
+                .extend_from_slice(&h_rows[row * d..(row + 1) * d]);
             acc.delta_q.push(dq);
         }
     }
 
-    fn collect(&mut self, out: atoc_world::VecStep, obs_before: Vec<Vec<f32>>, taken: Vec<Vec<f32>>) -> RolloutOutput {
+    fn collect(
+        &mut self,
+        out: atoc_world::VecStep,
+        obs_before: Vec<Vec<f32>>,
+        taken: Vec<Vec<f32>>,
+    ) -> RolloutOutput {
         let mut res = RolloutOutput::default();
         let teams = self.world.teams().to_vec();
         for (env, es) in out.envs.into_iter().enumerate() {
             for (team, spec) in teams.iter().enumerate() {
                 let (n, od, ad) = (spec.n_agents, spec.obs_dim, spec.act_dim);
                 let groups = self.groups[team][env].clone();
-                self.comm_agent_steps[team][env] += atoc_model::communicating(&groups, n).iter().filter(|&&c| c).count() as u64;
+                self.comm_agent_steps[team][env] += atoc_model::communicating(&groups, n)
+                    .iter()
+                    .filter(|&&c| c)
+                    .count() as u64;
                 res.steps.push(TeamEnvStep {
                     team,
                     env,
@@ -312,7 +364,8 @@ impl Rollout {
         let mut comm_rate = Vec::new();
         let mut delta_q = Vec::new();
         for (team, spec) in teams.iter().enumerate() {
-            comm_rate.push(self.comm_agent_steps[team][env] as f64 / (steps * spec.n_agents as f64));
+            comm_rate
+                .push(self.comm_agent_steps[team][env] as f64 / (steps * spec.n_agents as f64));
             self.comm_agent_steps[team][env] = 0;
             delta_q.push(std::mem::take(&mut self.dq[team][env]));
             self.groups[team][env].clear();
@@ -320,10 +373,18 @@ impl Rollout {
             self.noise[team].reset(env * per_env..(env + 1) * per_env);
         }
         self.t[env] = 0;
-        FinishedEpisode { env, summary, comm_rate, delta_q }
+        FinishedEpisode {
+            env,
+            summary,
+            comm_rate,
+            delta_q,
+        }
     }
 }
 
 fn offset(g: &Group, by: usize) -> Group {
-    Group { initiator: g.initiator + by, members: g.members.iter().map(|m| m + by).collect() }
+    Group {
+        initiator: g.initiator + by,
+        members: g.members.iter().map(|m| m + by).collect(),
+    }
 }

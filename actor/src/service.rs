@@ -55,12 +55,16 @@ struct Links {
 
 impl Links {
     async fn open(cfg: &ActorConfig, teams: &[String]) -> Result<Self> {
-        let session = atoc_proto::open_session(&cfg.session).await.with_context(|| cfg.session.open_hint("actor"))?;
+        let session = atoc_proto::open_session(&cfg.session)
+            .await
+            .with_context(|| cfg.session.open_hint("actor"))?;
         let (run, id) = (&cfg.run, &cfg.id);
         let mut exp = Vec::new();
         let mut dq = Vec::new();
         for t in teams {
-            exp.push(atoc_proto::reliable_publisher(&session, &keys::experience(run, t, id)).await?);
+            exp.push(
+                atoc_proto::reliable_publisher(&session, &keys::experience(run, t, id)).await?,
+            );
             dq.push(atoc_proto::reliable_publisher(&session, &keys::dq(run, t, id)).await?);
         }
         // Reliable: the status carries the finished episodes' reports, which the learner logs.
@@ -68,9 +72,18 @@ impl Links {
         // Drop-oldest queues: only the newest weights and status matter, and a blocking queue here
         // could close a cycle (actor blocked putting experience, learner blocked putting weights).
         let weights = MessageQueue::subscribe_latest(&session, &keys::weights_all(run), 4).await?;
-        let learner = MessageQueue::subscribe_latest(&session, &keys::learner_status(run), 4).await?;
+        let learner =
+            MessageQueue::subscribe_latest(&session, &keys::learner_status(run), 4).await?;
         let alive = atoc_proto::declare_alive(&session, run, id).await?;
-        Ok(Self { session, exp, dq, status, weights, learner, _alive: alive })
+        Ok(Self {
+            session,
+            exp,
+            dq,
+            status,
+            weights,
+            learner,
+            _alive: alive,
+        })
     }
 }
 
@@ -101,17 +114,32 @@ pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
 impl Actor {
     fn new(cfg: ActorConfig) -> Result<Self> {
         let core = ActorCore::new(&cfg)?;
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()?;
         let links = rt.block_on(Links::open(&cfg, core.team_names()))?;
-        Ok(Self { cfg, rt, links, core, last_status: Instant::now() - STATUS_EVERY })
+        Ok(Self {
+            cfg,
+            rt,
+            links,
+            core,
+            last_status: Instant::now() - STATUS_EVERY,
+        })
     }
 
     fn fetch_initial_weights(&mut self) {
         for team in self.core.team_names().to_vec() {
             let key = keys::weights(&self.cfg.run, &team);
-            match self.rt.block_on(atoc_proto::fetch_latest::<Weights>(&self.links.session, &key, Duration::from_secs(2))) {
+            match self.rt.block_on(atoc_proto::fetch_latest::<Weights>(
+                &self.links.session,
+                &key,
+                Duration::from_secs(2),
+            )) {
                 Ok(Some(w)) => self.apply_weights(w),
-                Ok(None) => tracing::info!(%key, "no weights yet: acting with this actor's own initial networks"),
+                Ok(None) => {
+                    tracing::info!(%key, "no weights yet: acting with this actor's own initial networks")
+                }
                 Err(e) => tracing::warn!(%key, "fetching weights failed: {e}"),
             }
         }
@@ -147,8 +175,12 @@ impl Actor {
     fn send(&mut self, sends: Vec<Outgoing>) -> Result<()> {
         for m in sends {
             let _bytes = match m {
-                Outgoing::Experience { team, batch } => self.rt.block_on(atoc_proto::put_message(&self.links.exp[team], &batch))?,
-                Outgoing::DeltaQ { team, batch } => self.rt.block_on(atoc_proto::put_message(&self.links.dq[team], &batch))?,
+                Outgoing::Experience { team, batch } => self
+                    .rt
+                    .block_on(atoc_proto::put_message(&self.links.exp[team], &batch))?,
+                Outgoing::DeltaQ { team, batch } => self
+                    .rt
+                    .block_on(atoc_proto::put_message(&self.links.dq[team], &batch))?,
             };
         }
         Ok(())
@@ -156,7 +188,8 @@ impl Actor {
 
     fn publish_status(&mut self) -> Result<()> {
         let st = self.core.status();
-        self.rt.block_on(atoc_proto::put_message(&self.links.status, &st))?;
+        self.rt
+            .block_on(atoc_proto::put_message(&self.links.status, &st))?;
         self.last_status = Instant::now();
         Ok(())
     }

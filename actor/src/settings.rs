@@ -64,15 +64,29 @@ pub struct SettingsError {
 
 impl ActorSettings {
     pub fn validate(&self) -> Result<(), SettingsError> {
-        let bad = |field, value: String, allowed| Err(SettingsError { field, value, allowed });
+        let bad = |field, value: String, allowed| {
+            Err(SettingsError {
+                field,
+                value,
+                allowed,
+            })
+        };
         if !(1..=4096).contains(&self.envs) {
             return bad("envs", self.envs.to_string(), "must be in 1..=4096");
         }
         if !(1..=100_000).contains(&self.comm_period) {
-            return bad("comm_period", self.comm_period.to_string(), "must be in 1..=100000");
+            return bad(
+                "comm_period",
+                self.comm_period.to_string(),
+                "must be in 1..=100000",
+            );
         }
         if self.max_collaborators > 64 {
-            return bad("max_collaborators", self.max_collaborators.to_string(), "must be in 0..=64");
+            return bad(
+                "max_collaborators",
+                self.max_collaborators.to_string(),
+                "must be in 0..=64",
+            );
         }
         if !(0.0..=1.0).contains(&self.threshold) {
             return bad("threshold", self.threshold.to_string(), "must be in [0, 1]");
@@ -84,10 +98,18 @@ impl ActorSettings {
             return bad("ou_theta", self.ou_theta.to_string(), "must be in [0, 1]");
         }
         if !(self.ou_sigma.is_finite() && self.ou_sigma >= 0.0) {
-            return bad("ou_sigma", self.ou_sigma.to_string(), "must be finite and >= 0");
+            return bad(
+                "ou_sigma",
+                self.ou_sigma.to_string(),
+                "must be finite and >= 0",
+            );
         }
         if !(1..=atoc_proto::MAX_STEPS_PER_BATCH).contains(&self.chunk_steps) {
-            return bad("chunk_steps", self.chunk_steps.to_string(), "must be in 1..=1024 (proto::MAX_STEPS_PER_BATCH)");
+            return bad(
+                "chunk_steps",
+                self.chunk_steps.to_string(),
+                "must be in 1..=1024 (proto::MAX_STEPS_PER_BATCH)",
+            );
         }
         Ok(())
     }
@@ -100,10 +122,13 @@ impl ActorSettings {
     pub fn initiators(&self, probs: &[f32], training: bool, rng: &mut impl Rng) -> Vec<bool> {
         match (training, self.initiator_rule) {
             (false, _) => probs.iter().map(|&p| p >= self.threshold).collect(),
-            (true, InitiatorRule::Threshold) => {
-                probs.iter().map(|&p| (p >= self.threshold) ^ (rng.random::<f32>() < self.flip_prob)).collect()
+            (true, InitiatorRule::Threshold) => probs
+                .iter()
+                .map(|&p| (p >= self.threshold) ^ (rng.random::<f32>() < self.flip_prob))
+                .collect(),
+            (true, InitiatorRule::Bernoulli) => {
+                probs.iter().map(|&p| rng.random::<f32>() < p).collect()
             }
-            (true, InitiatorRule::Bernoulli) => probs.iter().map(|&p| rng.random::<f32>() < p).collect(),
         }
     }
 }
@@ -115,12 +140,27 @@ mod tests {
     #[test]
     fn defaults_are_valid_and_errors_name_the_field_and_range() {
         ActorSettings::default().validate().unwrap();
-        let e = ActorSettings { comm_period: 0, ..Default::default() }.validate().unwrap_err();
+        let e = ActorSettings {
+            comm_period: 0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "comm_period");
         assert!(e.to_string().contains("1..=100000"), "{e}");
-        let e = ActorSettings { threshold: f32::NAN, ..Default::default() }.validate().unwrap_err();
+        let e = ActorSettings {
+            threshold: f32::NAN,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "threshold");
-        let e = ActorSettings { flip_prob: 1.5, ..Default::default() }.validate().unwrap_err();
+        let e = ActorSettings {
+            flip_prob: 1.5,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "flip_prob");
     }
 
@@ -133,22 +173,48 @@ mod tests {
         // p just under the threshold everywhere: the case where Bernoulli training communicated
         // almost always and thresholded evaluation never.
         let probs = vec![0.44f32; 1000];
-        let s = ActorSettings { flip_prob: 0.0, ..Default::default() };
-        assert_eq!(s.initiators(&probs, true, &mut rng()), s.initiators(&probs, false, &mut rng()));
+        let s = ActorSettings {
+            flip_prob: 0.0,
+            ..Default::default()
+        };
+        assert_eq!(
+            s.initiators(&probs, true, &mut rng()),
+            s.initiators(&probs, false, &mut rng())
+        );
         assert!(s.initiators(&probs, true, &mut rng()).iter().all(|&i| !i));
         let mixed: Vec<f32> = (0..1000).map(|i| i as f32 / 1000.0).collect();
-        assert_eq!(s.initiators(&mixed, true, &mut rng()), s.initiators(&mixed, false, &mut rng()));
+        assert_eq!(
+            s.initiators(&mixed, true, &mut rng()),
+            s.initiators(&mixed, false, &mut rng())
+        );
     }
 
     #[test]
     fn flips_happen_at_their_rate_and_only_in_training() {
         let probs = vec![0.9f32; 10_000];
         let s = ActorSettings::default();
-        let on = s.initiators(&probs, true, &mut rng()).iter().filter(|&&i| i).count();
-        assert!((8_800..=9_200).contains(&on), "flip_prob 0.1 left {on} of 10000 initiating");
+        let on = s
+            .initiators(&probs, true, &mut rng())
+            .iter()
+            .filter(|&&i| i)
+            .count();
+        assert!(
+            (8_800..=9_200).contains(&on),
+            "flip_prob 0.1 left {on} of 10000 initiating"
+        );
         assert!(s.initiators(&probs, false, &mut rng()).iter().all(|&i| i));
-        let b = ActorSettings { initiator_rule: InitiatorRule::Bernoulli, ..Default::default() };
-        let on = b.initiators(&vec![0.44f32; 10_000], true, &mut rng()).iter().filter(|&&i| i).count();
-        assert!((4_100..=4_700).contains(&on), "bernoulli(0.44) gave {on} of 10000");
+        let b = ActorSettings {
+            initiator_rule: InitiatorRule::Bernoulli,
+            ..Default::default()
+        };
+        let on = b
+            .initiators(&vec![0.44f32; 10_000], true, &mut rng())
+            .iter()
+            .filter(|&&i| i)
+            .count();
+        assert!(
+            (4_100..=4_700).contains(&on),
+            "bernoulli(0.44) gave {on} of 10000"
+        );
     }
 }

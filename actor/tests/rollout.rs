@@ -24,18 +24,37 @@ fn policy(obs_dim: usize, seed: u64) -> TeamPolicy {
         ..ModelConfig::new(obs_dim, 2)
     };
     let dev = atoc_model::cpu_device();
-    TeamPolicy { nets: TeamNets::new(&cfg, seed, &dev), cfg, version: 0 }
+    TeamPolicy {
+        nets: TeamNets::new(&cfg, seed, &dev),
+        cfg,
+        version: 0,
+    }
 }
 
 fn settings() -> ActorSettings {
     // Everyone initiates: p >= 0 always holds, so groups are certain to form.
-    ActorSettings { envs: 3, comm_period: 4, threshold: 0.0, flip_prob: 0.0, ..ActorSettings::default() }
+    ActorSettings {
+        envs: 3,
+        comm_period: 4,
+        threshold: 0.0,
+        flip_prob: 0.0,
+        ..ActorSettings::default()
+    }
 }
 
 fn rollout(method: Method) -> Rollout {
     let s = scenario();
     let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
-    Rollout::new(&s, vec![policy(obs_dim, 4)], method, true, settings(), 9, atoc_model::cpu_device()).unwrap()
+    Rollout::new(
+        &s,
+        vec![policy(obs_dim, 4)],
+        method,
+        true,
+        settings(),
+        9,
+        atoc_model::cpu_device(),
+    )
+    .unwrap()
 }
 
 #[test]
@@ -48,25 +67,46 @@ fn steps_carry_whole_transitions_and_groups_hold_for_t_steps() {
         let out = r.step(Mode::Train).unwrap();
         assert_eq!(out.steps.len(), 3, "one joint step per env");
         let s = &out.steps[1];
-        assert_eq!((s.obs.len() % 8, s.actions.len(), s.rewards.len(), s.next_obs.len()), (0, 16, 8, s.obs.len()));
+        assert_eq!(
+            (
+                s.obs.len() % 8,
+                s.actions.len(),
+                s.rewards.len(),
+                s.next_obs.len()
+            ),
+            (0, 16, 8, s.obs.len())
+        );
         if t == 0 {
-            assert_eq!(s.obs, obs0, "the step's O is the observation the policy saw");
+            assert_eq!(
+                s.obs, obs0,
+                "the step's O is the observation the policy saw"
+            );
         }
         assert!(s.actions.iter().all(|a| (-1.0..=1.0).contains(a)));
-        assert!(!s.groups.is_empty(), "with threshold 0 every agent initiates");
+        assert!(
+            !s.groups.is_empty(),
+            "with threshold 0 every agent initiates"
+        );
         per_step_groups.push(s.groups.clone());
         assert_eq!(s.truncated, t == 11);
         finished.extend(out.finished);
     }
     for t in 0..12 {
         if t % 4 != 0 {
-            assert_eq!(per_step_groups[t], per_step_groups[t - 1], "groups are fixed between T boundaries (step {t})");
+            assert_eq!(
+                per_step_groups[t],
+                per_step_groups[t - 1],
+                "groups are fixed between T boundaries (step {t})"
+            );
         }
     }
     assert_eq!(finished.len(), 3);
     for f in &finished {
         let dq = &f.delta_q[0];
-        assert!(!dq.delta_q.is_empty(), "ΔQ recorded for the episode's initiators");
+        assert!(
+            !dq.delta_q.is_empty(),
+            "ΔQ recorded for the episode's initiators"
+        );
         assert_eq!(dq.thoughts.len(), dq.delta_q.len() * 8);
         assert!(dq.delta_q.iter().all(|x| x.is_finite()));
         assert!(f.comm_rate[0] > 0.0 && f.comm_rate[0] <= 1.0);
@@ -93,7 +133,17 @@ fn test_games_are_deterministic_and_comm_off_changes_the_policy() {
     let s = scenario();
     let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
     let run = |comm: bool| {
-        let eps = play(&s, vec![policy(obs_dim, 4)], Method::Atoc, comm, settings(), 5, 77, atoc_model::cpu_device()).unwrap();
+        let eps = play(
+            &s,
+            vec![policy(obs_dim, 4)],
+            Method::Atoc,
+            comm,
+            settings(),
+            5,
+            77,
+            atoc_model::cpu_device(),
+        )
+        .unwrap();
         assert_eq!(eps.len(), 5);
         summarise(&eps)
     };
@@ -102,7 +152,10 @@ fn test_games_are_deterministic_and_comm_off_changes_the_policy() {
     let off = run(false);
     assert_eq!(off["comm_rate"].mean, 0.0);
     assert!(a["comm_rate"].mean > 0.0);
-    assert_ne!(a["mean_reward"], off["mean_reward"], "communication changes the actions");
+    assert_ne!(
+        a["mean_reward"], off["mean_reward"],
+        "communication changes the actions"
+    );
     let rnd = summarise(&play_random(&s, 5, 77).unwrap());
     assert!(rnd.contains_key("collisions") && rnd["return"].mean.is_finite());
 }
@@ -114,21 +167,60 @@ fn training_forms_the_groups_evaluation_forms_when_nothing_is_flipped() {
     let s = scenario();
     let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
     let groups_at_start = |mode: Mode| {
-        let probe = ActorSettings { threshold: 0.0, flip_prob: 0.0, ..settings() };
-        let mut r = Rollout::new(&s, vec![policy(obs_dim, 4)], Method::Atoc, true, probe, 9, atoc_model::cpu_device()).unwrap();
+        let probe = ActorSettings {
+            threshold: 0.0,
+            flip_prob: 0.0,
+            ..settings()
+        };
+        let mut r = Rollout::new(
+            &s,
+            vec![policy(obs_dim, 4)],
+            Method::Atoc,
+            true,
+            probe,
+            9,
+            atoc_model::cpu_device(),
+        )
+        .unwrap();
         let median = {
-            let h = r.policies[0].nets.actor.thoughts(atoc_model::tensor2(r.world.obs(0, 0), 8, obs_dim, &atoc_model::cpu_device()));
+            let h = r.policies[0].nets.actor.thoughts(atoc_model::tensor2(
+                r.world.obs(0, 0),
+                8,
+                obs_dim,
+                &atoc_model::cpu_device(),
+            ));
             let mut p = atoc_model::to_vec(r.policies[0].nets.attention.probs(h));
             p.sort_by(f32::total_cmp);
             p[4]
         };
-        let cfg = ActorSettings { threshold: median, flip_prob: 0.0, ..settings() };
-        r = Rollout::new(&s, vec![policy(obs_dim, 4)], Method::Atoc, true, cfg, 9, atoc_model::cpu_device()).unwrap();
-        r.step(mode).unwrap().steps.into_iter().map(|s| s.groups).collect::<Vec<_>>()
+        let cfg = ActorSettings {
+            threshold: median,
+            flip_prob: 0.0,
+            ..settings()
+        };
+        r = Rollout::new(
+            &s,
+            vec![policy(obs_dim, 4)],
+            Method::Atoc,
+            true,
+            cfg,
+            9,
+            atoc_model::cpu_device(),
+        )
+        .unwrap();
+        r.step(mode)
+            .unwrap()
+            .steps
+            .into_iter()
+            .map(|s| s.groups)
+            .collect::<Vec<_>>()
     };
     let (train, eval) = (groups_at_start(Mode::Train), groups_at_start(Mode::Eval));
     assert!(train.iter().any(|g| !g.is_empty()), "some agents initiate");
-    assert!(train.iter().all(|g| g.len() < 8), "not every agent initiates");
+    assert!(
+        train.iter().all(|g| g.len() < 8),
+        "not every agent initiates"
+    );
     assert_eq!(train, eval, "one initiator rule in training and evaluation");
 }
 
@@ -140,18 +232,40 @@ fn the_neighbours_critic_gets_each_agents_nearest_teammates_and_its_delta_q() {
     p.cfg.critic = atoc_model::CriticKind::Neighbours;
     p.cfg.critic_neighbours = 2;
     p.nets = TeamNets::new(&p.cfg, 4, &atoc_model::cpu_device());
-    let mut r = Rollout::new(&s, vec![p], Method::Atoc, true, settings(), 9, atoc_model::cpu_device()).unwrap();
+    let mut r = Rollout::new(
+        &s,
+        vec![p],
+        Method::Atoc,
+        true,
+        settings(),
+        9,
+        atoc_model::cpu_device(),
+    )
+    .unwrap();
     let fields = r.world.fields(0, 0);
     let out = r.step(Mode::Train).unwrap();
     let nb = &out.steps[0].neighbours;
     assert_eq!(nb.len(), 8 * 2, "two slots per agent");
     for (i, f) in fields.iter().enumerate() {
-        let want: Vec<u32> = f.iter().take(2).map(|n| n.index as u32).chain(std::iter::repeat(8)).take(2).collect();
-        assert_eq!(nb[i * 2..i * 2 + 2], want[..], "agent {i}: nearest observed teammates first, 8 = empty");
+        let want: Vec<u32> = f
+            .iter()
+            .take(2)
+            .map(|n| n.index as u32)
+            .chain(std::iter::repeat(8))
+            .take(2)
+            .collect();
+        assert_eq!(
+            nb[i * 2..i * 2 + 2],
+            want[..],
+            "agent {i}: nearest observed teammates first, 8 = empty"
+        );
     }
     let mut finished = Vec::new();
     for _ in 1..12 {
         finished.extend(r.step(Mode::Train).unwrap().finished);
     }
-    assert!(finished.iter().all(|f| !f.delta_q[0].delta_q.is_empty() && f.delta_q[0].delta_q.iter().all(|d| d.is_finite())));
+    assert!(
+        finished.iter().all(|f| !f.delta_q[0].delta_q.is_empty()
+            && f.delta_q[0].delta_q.iter().all(|d| d.is_finite()))
+    );
 }

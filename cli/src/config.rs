@@ -75,7 +75,7 @@ pub struct RunConfig {
     /// Where metrics, checkpoints and logs go; default `runs/<run>`.
     pub run_dir: Option<PathBuf>,
     /// `atoc`, `ddpg`, `commnet` or `bicnet`.
-    pub method: String,
+    pub method: Method,
     /// Master seed: network initialisation, and each actor's envs and noise (derived per actor).
     pub seed: u64,
     /// Actor processes `atoc train` starts.
@@ -91,7 +91,7 @@ impl Default for RunConfig {
         Self {
             run: "atoc".into(),
             run_dir: None,
-            method: "atoc".into(),
+            method: Method::Atoc,
             seed: 1,
             actors: 2,
             scenario: ScenarioConfig::default(),
@@ -102,23 +102,30 @@ impl Default for RunConfig {
     }
 }
 
-/// Names accepted by `--preset`.
-pub const PRESETS: [&str; 2] = ["paper", "small"];
+/// A `--preset`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Preset {
+    /// The paper's settings (for `--scenario`; default navigation N=50, L=50).
+    Paper,
+    /// Navigation with 10 agents and 10 landmarks and a smaller batch: learns in minutes.
+    Small,
+}
 
 impl RunConfig {
-    /// `paper`: the paper's settings for `scenario` (default navigation N=50, L=50).
-    /// `small`: navigation with 10 agents and 10 landmarks and a smaller batch, which shows learning
-    /// within minutes on a laptop.
-    pub fn preset(name: &str) -> Result<Self> {
-        match name {
-            "paper" => Ok(Self::default()),
-            "small" => Ok(Self::small()),
-            other => bail!("--preset {other:?} is unknown: expected one of {}", PRESETS.join(", ")),
+    /// The run config of a preset (see `Preset`).
+    pub fn preset(p: Preset) -> Self {
+        match p {
+            Preset::Paper => Self::default(),
+            Preset::Small => Self::small(),
         }
     }
 
     fn small() -> Self {
-        let mut c = Self { run: "small".into(), scenario: ScenarioConfig::navigation(10, 10), ..Self::default() };
+        let mut c = Self {
+            run: "small".into(),
+            scenario: ScenarioConfig::navigation(10, 10),
+            ..Self::default()
+        };
         c.actor.envs = 4;
         c.learner.batch_rows = 512;
         c.learner.warmup_episodes = 8;
@@ -130,7 +137,8 @@ impl RunConfig {
     }
 
     pub fn from_toml_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("reading config {}", path.display()))?;
         toml::from_str(&text).with_context(|| format!("config {} is invalid", path.display()))
     }
 
@@ -138,18 +146,15 @@ impl RunConfig {
         Ok(toml::to_string_pretty(self)?)
     }
 
-    pub fn method(&self) -> Result<Method> {
-        self.method.parse::<Method>().map_err(|e| anyhow::anyhow!("method: {e}"))
-    }
-
     pub fn run_dir(&self) -> PathBuf {
-        self.run_dir.clone().unwrap_or_else(|| PathBuf::from("runs").join(&self.run))
+        self.run_dir
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(&self.run))
     }
 
     /// Refuses the config with the first bad field named.
     pub fn validate(&self) -> Result<()> {
         atoc_proto::validate_name("run", &self.run)?;
-        self.method()?;
         if !(1..=64).contains(&self.actors) {
             bail!("actors = {} is invalid: must be in 1..=64", self.actors);
         }
@@ -157,7 +162,9 @@ impl RunConfig {
         self.actor.validate()?;
         self.learner.validate()?;
         for t in self.teams()? {
-            t.model.validate().with_context(|| format!("net sizes for team {}", t.name))?;
+            t.model
+                .validate()
+                .with_context(|| format!("net sizes for team {}", t.name))?;
         }
         Ok(())
     }
@@ -167,7 +174,11 @@ impl RunConfig {
         let w = VecWorld::new(&self.scenario, 1, 0)?;
         Ok(w.teams()
             .iter()
-            .map(|t| TeamSpec { name: t.name.clone(), n_agents: t.n_agents, model: self.net.model(t.obs_dim, t.act_dim) })
+            .map(|t| TeamSpec {
+                name: t.name.clone(),
+                n_agents: t.n_agents,
+                model: self.net.model(t.obs_dim, t.act_dim),
+            })
             .collect())
     }
 }
@@ -178,22 +189,22 @@ pub struct ConfigArgs {
     /// TOML run config (see `atoc train --print-config` for every field and its default).
     #[arg(long, short = 'c')]
     pub config: Option<PathBuf>,
-    /// Start from a preset: `paper` (the paper's settings) or `small` (navigation 10/10, learns in minutes).
-    #[arg(long)]
-    pub preset: Option<String>,
+    /// Start from a preset.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
     /// Scenario with the paper's settings.
     #[arg(long)]
     pub scenario: Option<ScenarioName>,
     /// Number of agents (navigation: also the number of landmarks; predator_prey: predators).
     #[arg(long)]
     pub agents: Option<usize>,
-    /// atoc, ddpg, commnet or bicnet.
+    /// The method every team trains with.
     #[arg(long)]
-    pub method: Option<String>,
+    pub method: Option<MethodName>,
     /// Run name (Zenoh key segment).
     #[arg(long)]
     pub run: Option<String>,
-    /// Run directory (default runs/<run>).
+    /// Run directory (default `runs/<run>`).
     #[arg(long)]
     pub run_dir: Option<PathBuf>,
     /// Master seed: network initialisation, and each actor's envs and noise (derived per actor).
@@ -219,7 +230,7 @@ impl ConfigArgs {
         let mut c = match (&self.config, &self.preset) {
             (Some(_), Some(_)) => bail!("give --config or --preset, not both"),
             (Some(f), None) => RunConfig::from_toml_file(f)?,
-            (None, Some(p)) => RunConfig::preset(p)?,
+            (None, Some(p)) => RunConfig::preset(*p),
             (None, None) => RunConfig::default(),
         };
         if let Some(s) = self.scenario {
@@ -228,8 +239,8 @@ impl ConfigArgs {
         if let Some(n) = self.agents {
             c.scenario = c.scenario.with_agents(n);
         }
-        if let Some(m) = &self.method {
-            c.method = m.clone();
+        if let Some(m) = self.method {
+            c.method = m.0;
         }
         if let Some(r) = &self.run {
             c.run = r.clone();
@@ -275,14 +286,30 @@ impl clap::ValueEnum for ScenarioName {
     }
 }
 
+/// A `--method` value, listed in `--help` from `Method::ALL` (the names TOML's `method = ...` takes).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MethodName(pub Method);
+
+impl clap::ValueEnum for MethodName {
+    fn value_variants<'a>() -> &'a [Self] {
+        static ALL: LazyLock<Vec<MethodName>> =
+            LazyLock::new(|| Method::ALL.map(MethodName).to_vec());
+        &ALL
+    }
+
+    fn to_possible_value(&self) -> Option<clap::builder::PossibleValue> {
+        Some(clap::builder::PossibleValue::new(self.0.as_str()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn presets_validate_and_round_trip_through_toml() {
-        for p in PRESETS {
-            let c = RunConfig::preset(p).unwrap();
+        for &p in <Preset as clap::ValueEnum>::value_variants() {
+            let c = RunConfig::preset(p);
             c.validate().unwrap();
             let back: RunConfig = toml::from_str(&c.to_toml().unwrap()).unwrap();
             assert_eq!(back, c);
@@ -294,20 +321,48 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let f = dir.path().join("c.toml");
         std::fs::write(&f, "method = \"ddpg\"\n[scenario]\nscenario = \"navigation\"\nn_agents = 7\n[learner]\nbatch_rows = 700\n").unwrap();
-        let args = ConfigArgs { config: Some(f.clone()), agents: Some(12), ..Default::default() };
+        let args = ConfigArgs {
+            config: Some(f.clone()),
+            agents: Some(12),
+            ..Default::default()
+        };
         let c = args.resolve().unwrap();
-        assert_eq!(c.method, "ddpg");
+        assert_eq!(c.method, Method::Ddpg);
         assert_eq!(c.learner.batch_rows, 700);
-        let ScenarioConfig::Navigation(n) = &c.scenario else { panic!("navigation expected") };
+        let ScenarioConfig::Navigation(n) = &c.scenario else {
+            panic!("navigation expected")
+        };
         assert_eq!((n.n_agents, n.n_landmarks), (12, 12));
 
-        let e = ConfigArgs { method: Some("maddpg".into()), ..Default::default() }.resolve().unwrap_err();
-        assert!(format!("{e:#}").contains("maddpg"), "{e:#}");
+        std::fs::write(&f, "method = \"maddpg\"\n").unwrap();
+        let e = ConfigArgs {
+            config: Some(f.clone()),
+            ..Default::default()
+        }
+        .resolve()
+        .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("maddpg") && format!("{e:#}").contains("commnet"),
+            "{e:#}"
+        );
         std::fs::write(&f, "[learner.hyper]\ngamma = 2.0\n").unwrap();
-        let e = ConfigArgs { config: Some(f.clone()), ..Default::default() }.resolve().unwrap_err();
+        let e = ConfigArgs {
+            config: Some(f.clone()),
+            ..Default::default()
+        }
+        .resolve()
+        .unwrap_err();
         assert!(format!("{e:#}").contains("gamma"), "{e:#}");
         std::fs::write(&f, "[learner]\nbatch_size = 5\n").unwrap();
-        let e = ConfigArgs { config: Some(f), ..Default::default() }.resolve().unwrap_err();
-        assert!(format!("{e:#}").contains("batch_size"), "unknown fields are refused: {e:#}");
+        let e = ConfigArgs {
+            config: Some(f),
+            ..Default::default()
+        }
+        .resolve()
+        .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("batch_size"),
+            "unknown fields are refused: {e:#}"
+        );
     }
 }

@@ -57,8 +57,16 @@ pub enum PolicyKind {
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
-    anyhow::ensure!((1..=10_000).contains(&a.episodes), "--episodes {} is invalid: must be in 1..=10000", a.episodes);
-    let ckpt = a.checkpoint.as_deref().map(resolve_checkpoint).transpose()?;
+    anyhow::ensure!(
+        (1..=10_000).contains(&a.episodes),
+        "--episodes {} is invalid: must be in 1..=10000",
+        a.episodes
+    );
+    let ckpt = a
+        .checkpoint
+        .as_deref()
+        .map(resolve_checkpoint)
+        .transpose()?;
     if a.policy == PolicyKind::Trained && ckpt.is_none() {
         bail!("--policy trained needs --checkpoint");
     }
@@ -66,10 +74,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let episodes = games(&a, &cfg, ckpt.as_deref(), !a.no_comm)?;
     let table = summarise(&episodes);
     print_table(&cfg, &a, ckpt.as_deref(), &table);
-    let mut json: serde_json::Map<String, serde_json::Value> =
-        table.iter().map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std}))).collect();
+    let mut json: serde_json::Map<String, serde_json::Value> = table
+        .iter()
+        .map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std})))
+        .collect();
     let other = if a.paired {
-        Some(("communication off", games(&a, &cfg, ckpt.as_deref(), false)?))
+        Some((
+            "communication off",
+            games(&a, &cfg, ckpt.as_deref(), false)?,
+        ))
     } else if let Some(b) = &a.against {
         let b_ckpt = resolve_checkpoint(b)?;
         let b_cfg = eval_config(&a, Some(&b_ckpt))?;
@@ -87,11 +100,14 @@ pub fn run(a: EvalArgs) -> Result<()> {
         print_paired(label, &diff);
         json.insert(
             "paired_difference".into(),
-            diff.iter().map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h}))).collect(),
+            diff.iter()
+                .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
+                .collect(),
         );
     }
     if let Some(p) = &a.json {
-        std::fs::write(p, serde_json::to_string_pretty(&json)?).with_context(|| format!("writing {}", p.display()))?;
+        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+            .with_context(|| format!("writing {}", p.display()))?;
     }
     Ok(())
 }
@@ -110,23 +126,46 @@ fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
 }
 
 /// The test games of `a.policy`, the same worlds (`--eval-seed`) whatever plays them.
-fn games(a: &EvalArgs, cfg: &RunConfig, ckpt: Option<&Path>, comm: bool) -> Result<Vec<FinishedEpisode>> {
+fn games(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    ckpt: Option<&Path>,
+    comm: bool,
+) -> Result<Vec<FinishedEpisode>> {
     let dev = atoc_model::cpu_device();
     match a.policy {
-        PolicyKind::Random => play_baseline(&cfg.scenario, Baseline::Random, a.episodes, a.eval_seed),
-        PolicyKind::Still => play_baseline(&cfg.scenario, Baseline::StayStill, a.episodes, a.eval_seed),
+        PolicyKind::Random => {
+            play_baseline(&cfg.scenario, Baseline::Random, a.episodes, a.eval_seed)
+        }
+        PolicyKind::Still => {
+            play_baseline(&cfg.scenario, Baseline::StayStill, a.episodes, a.eval_seed)
+        }
         PolicyKind::Trained | PolicyKind::Untrained => {
-            let policies = load_policies(cfg, ckpt.filter(|_| a.policy == PolicyKind::Trained), &dev)?;
-            play(&cfg.scenario, policies, cfg.method()?, comm, cfg.actor.clone(), a.episodes, a.eval_seed, dev)
+            let policies =
+                load_policies(cfg, ckpt.filter(|_| a.policy == PolicyKind::Trained), &dev)?;
+            play(
+                &cfg.scenario,
+                policies,
+                cfg.method,
+                comm,
+                cfg.actor.clone(),
+                a.episodes,
+                a.eval_seed,
+                dev,
+            )
         }
     }
 }
 
 fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64)>) {
     println!("paired difference over the same games (this − {label}), mean ± 95 % CI half-width");
-    println!("{:<22} {:>12} {:>10}  {}", "metric", "difference", "± ci95", "");
+    println!("{:<22} {:>12} {:>10}", "metric", "difference", "± ci95");
     for (k, (m, h)) in diff {
-        let verdict = if (m - h) > 0.0 || (m + h) < 0.0 { "excludes 0" } else { "" };
+        let verdict = if (m - h) > 0.0 || (m + h) < 0.0 {
+            "excludes 0"
+        } else {
+            ""
+        };
         println!("{k:<22} {m:>12.4} {h:>10.4}  {verdict}");
     }
 }
@@ -136,16 +175,25 @@ pub fn resolve_checkpoint(p: &Path) -> Result<PathBuf> {
     if p.join("state.json").is_file() {
         return Ok(p.to_path_buf());
     }
-    atoc_learner::checkpoint::latest(&p.join("checkpoints"))
-        .with_context(|| format!("{} is neither a checkpoint nor a run directory with checkpoints", p.display()))
+    atoc_learner::checkpoint::latest(&p.join("checkpoints")).with_context(|| {
+        format!(
+            "{} is neither a checkpoint nor a run directory with checkpoints",
+            p.display()
+        )
+    })
 }
 
 pub fn run_config_of(dir: &Path) -> Result<RunConfig> {
     let state = atoc_learner::checkpoint::read_state(dir)?;
-    serde_json::from_value(state.config).with_context(|| format!("the run config stored in {} is invalid", dir.display()))
+    serde_json::from_value(state.config)
+        .with_context(|| format!("the run config stored in {} is invalid", dir.display()))
 }
 
-pub fn load_policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::Device) -> Result<Vec<TeamPolicy>> {
+pub fn load_policies(
+    cfg: &RunConfig,
+    ckpt: Option<&Path>,
+    dev: &burn::tensor::Device,
+) -> Result<Vec<TeamPolicy>> {
     cfg.teams()?
         .into_iter()
         .enumerate()
@@ -153,21 +201,42 @@ pub fn load_policies(cfg: &RunConfig, ckpt: Option<&Path>, dev: &burn::tensor::D
             let mut nets = TeamNets::new(&t.model, atoc_model::team_seed(cfg.seed, i), dev);
             if let Some(dir) = ckpt {
                 let file = dir.join(format!("{}.safetensors", t.name));
-                let tensors = atoc_model::load_safetensors(&file).with_context(|| format!("loading {}", file.display()))?;
-                nets = atoc_model::import_named(nets, &tensors).with_context(|| format!("weights in {}", file.display()))?;
+                let tensors = atoc_model::load_safetensors(&file)
+                    .with_context(|| format!("loading {}", file.display()))?;
+                nets = atoc_model::import_named(nets, &tensors)
+                    .with_context(|| format!("weights in {}", file.display()))?;
             }
-            Ok(TeamPolicy { nets, cfg: t.model, version: 0 })
+            Ok(TeamPolicy {
+                nets,
+                cfg: t.model,
+                version: 0,
+            })
         })
         .collect()
 }
 
-fn print_table(cfg: &RunConfig, a: &EvalArgs, ckpt: Option<&Path>, table: &std::collections::BTreeMap<String, MetricStats>) {
+fn print_table(
+    cfg: &RunConfig,
+    a: &EvalArgs,
+    ckpt: Option<&Path>,
+    table: &std::collections::BTreeMap<String, MetricStats>,
+) {
     let what = match (a.policy, ckpt) {
         (PolicyKind::Trained, Some(c)) => format!("{} from {}", cfg.method, c.display()),
         (p, _) => format!("{} policy", format!("{p:?}").to_lowercase()),
     };
-    let comm = if a.no_comm { " (communication off)" } else { "" };
-    println!("{} test games of {} ({} agents), {what}{comm}, seed {}", a.episodes, cfg.scenario.name(), agents(cfg), a.eval_seed);
+    let comm = if a.no_comm {
+        " (communication off)"
+    } else {
+        ""
+    };
+    println!(
+        "{} test games of {} ({} agents), {what}{comm}, seed {}",
+        a.episodes,
+        cfg.scenario.name(),
+        agents(cfg),
+        a.eval_seed
+    );
     println!("{:<22} {:>12} {:>10}", "metric", "mean", "std");
     for (k, s) in table {
         println!("{k:<22} {:>12.4} {:>10.4}", s.mean, s.std);
@@ -175,5 +244,7 @@ fn print_table(cfg: &RunConfig, a: &EvalArgs, ckpt: Option<&Path>, table: &std::
 }
 
 fn agents(cfg: &RunConfig) -> usize {
-    cfg.teams().map(|t| t.iter().map(|t| t.n_agents).sum()).unwrap_or(0)
+    cfg.teams()
+        .map(|t| t.iter().map(|t| t.n_agents).sum())
+        .unwrap_or(0)
 }

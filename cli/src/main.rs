@@ -18,7 +18,11 @@ use config::ConfigArgs;
 use net::NetArgs;
 
 #[derive(Parser)]
-#[command(name = "atoc", version, about = "ATOC: attentional communication for large-scale multi-agent RL, over Zenoh")]
+#[command(
+    name = "atoc",
+    version,
+    about = "ATOC: attentional communication for large-scale multi-agent RL, over Zenoh"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -90,7 +94,10 @@ pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
 fn main() {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info,zenoh=warn".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
@@ -102,7 +109,10 @@ fn main() {
         Cmd::Eval(a) => evaluate::run(a),
         Cmd::Plot(a) => plot::run(a),
         Cmd::Render(a) => render::run(a),
-        Cmd::PrintConfig { config } => config.resolve().and_then(|c| c.to_toml()).map(|t| print!("{t}")),
+        Cmd::PrintConfig { config } => config
+            .resolve()
+            .and_then(|c| c.to_toml())
+            .map(|t| print!("{t}")),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -116,13 +126,16 @@ fn learner(a: LearnerArgs) -> Result<()> {
     }
     let cfg = a.config.resolve()?;
     let mut session = a.net.session()?;
-    if session.mode == atoc_proto::Mode::Peer && session.listen.is_empty() && a.net.zenoh_config.is_none() {
+    if session.mode == atoc_proto::Mode::Peer
+        && session.listen.is_empty()
+        && a.net.zenoh_config.is_none()
+    {
         session.listen.push(DEFAULT_ENDPOINT.into());
     }
     let lc = atoc_learner::LearnerConfig {
         run: cfg.run.clone(),
         run_dir: cfg.run_dir(),
-        method: cfg.method()?,
+        method: cfg.method,
         teams: cfg.teams()?,
         settings: cfg.learner.clone(),
         session,
@@ -146,7 +159,10 @@ fn learner(a: LearnerArgs) -> Result<()> {
 fn actor(a: ActorArgs) -> Result<()> {
     let cfg = a.config.resolve()?;
     let mut session = a.net.session()?;
-    if session.mode == atoc_proto::Mode::Peer && session.connect.is_empty() && a.net.zenoh_config.is_none() {
+    if session.mode == atoc_proto::Mode::Peer
+        && session.connect.is_empty()
+        && a.net.zenoh_config.is_none()
+    {
         session.connect.push(DEFAULT_ENDPOINT.into());
     }
     anyhow::ensure!(
@@ -158,7 +174,7 @@ fn actor(a: ActorArgs) -> Result<()> {
     let ac = atoc_actor::ActorConfig {
         run: cfg.run.clone(),
         id: a.id.clone(),
-        method: cfg.method()?,
+        method: cfg.method,
         scenario: cfg.scenario.clone(),
         models: cfg.teams()?.into_iter().map(|t| t.model).collect(),
         settings: cfg.actor.clone(),
@@ -168,13 +184,18 @@ fn actor(a: ActorArgs) -> Result<()> {
     };
     let stop = signals::stop_flag()?;
     let s = atoc_actor::run(ac, stop)?;
-    println!("actor {} done: {} env steps, {} episodes, {} batches", a.id, s.env_steps, s.episodes, s.batches);
+    println!(
+        "actor {} done: {} env steps, {} episodes, {} batches",
+        a.id, s.env_steps, s.episodes, s.batches
+    );
     Ok(())
 }
 
 /// A per-actor seed that differs between actors of one run and is stable across restarts.
 fn derive_seed(run_seed: u64, id: &str) -> u64 {
-    id.bytes().fold(run_seed ^ 0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
+    id.bytes().fold(run_seed ^ 0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
+    })
 }
 
 fn router(a: RouterArgs) -> Result<()> {
@@ -183,20 +204,31 @@ fn router(a: RouterArgs) -> Result<()> {
         config_file: Some(a.config.clone()),
         ..Default::default()
     };
-    let zc = opts.to_config().with_context(|| format!("router config {}", a.config.display()))?;
+    let zc = opts
+        .to_config()
+        .with_context(|| format!("router config {}", a.config.display()))?;
     if a.check {
         println!("router config {} is valid", a.config.display());
         drop(zc);
         return Ok(());
     }
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build()?;
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
     let stop = signals::stop_flag()?;
     rt.block_on(async {
         let session = atoc_proto::open_session(&opts).await?;
-        eprintln!("atoc router running (zenoh id {}); Ctrl-C to stop", session.zid());
+        eprintln!(
+            "atoc router running (zenoh id {}); Ctrl-C to stop",
+            session.zid()
+        );
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
-        session.close().await.map_err(|e| anyhow::anyhow!("closing the router session: {e}"))
+        session
+            .close()
+            .await
+            .map_err(|e| anyhow::anyhow!("closing the router session: {e}"))
     })
 }

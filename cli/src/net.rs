@@ -5,11 +5,21 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use atoc_proto::{Mode, SessionOptions};
 
+/// The session modes a learner or actor can take (`atoc router` is the router).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum ModeArg {
+    /// Talk directly to the peers given (one machine, no router).
+    #[default]
+    Peer,
+    /// Talk only through the router(s) in `--connect`.
+    Client,
+}
+
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct NetArgs {
-    /// Zenoh mode: peer (default, one machine) or client (through a router).
-    #[arg(long, default_value = "peer")]
-    pub mode: String,
+    /// Zenoh mode.
+    #[arg(long, value_enum, default_value_t = ModeArg::Peer)]
+    pub mode: ModeArg,
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
     #[arg(long)]
     pub listen: Vec<String>,
@@ -32,7 +42,10 @@ pub struct NetArgs {
 
 impl NetArgs {
     pub fn session(&self) -> Result<SessionOptions> {
-        let mode: Mode = self.mode.parse()?;
+        let mode = match self.mode {
+            ModeArg::Peer => Mode::Peer,
+            ModeArg::Client => Mode::Client,
+        };
         let password = match &self.password_file {
             Some(p) => Some(
                 std::fs::read_to_string(p)

@@ -12,7 +12,7 @@ use plotters::prelude::*;
 pub struct PlotArgs {
     /// Run directory holding metrics.jsonl.
     pub run_dir: PathBuf,
-    /// Output PNG (default <run>/learning_curves.png).
+    /// Output PNG (default `<run>/learning_curves.png`).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Moving-average window in episodes.
@@ -31,13 +31,17 @@ type Panel<'a> = (&'a String, &'a Vec<(f64, f64)>, &'static str);
 pub fn run(a: PlotArgs) -> Result<()> {
     anyhow::ensure!(a.window >= 1, "--window 0 is invalid: must be >= 1");
     let path = a.run_dir.join("metrics.jsonl");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let (episodes, learner) = parse(&text);
     if episodes.is_empty() {
         bail!("{} has no episode lines yet", path.display());
     }
     register_font(a.font.as_deref())?;
-    let out = a.out.clone().unwrap_or_else(|| a.run_dir.join("learning_curves.png"));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| a.run_dir.join("learning_curves.png"));
     draw(&out, &episodes, &learner, a.window)?;
     println!("wrote {}", out.display());
     Ok(())
@@ -49,7 +53,10 @@ fn parse(text: &str) -> (Series, Series) {
     let mut ep = Series::new();
     let mut lr = Series::new();
     let mut first_team: Option<String> = None;
-    for v in text.lines().filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()) {
+    for v in text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+    {
         match v["kind"].as_str() {
             Some("episode") => {
                 let team = v["team"].as_str().unwrap_or_default().to_string();
@@ -107,10 +114,16 @@ fn moving_average(p: &[(f64, f64)], w: usize) -> Vec<(f64, f64)> {
 fn register_font(explicit: Option<&Path>) -> Result<()> {
     let bytes: &'static [u8] = match explicit {
         // plotters keeps registered fonts for the whole process.
-        Some(p) => Box::leak(std::fs::read(p).with_context(|| format!("reading font {}", p.display()))?.into_boxed_slice()),
+        Some(p) => Box::leak(
+            std::fs::read(p)
+                .with_context(|| format!("reading font {}", p.display()))?
+                .into_boxed_slice(),
+        ),
         None => ttf_noto_sans::REGULAR,
     };
-    let name = explicit.map_or("the built-in Noto Sans".to_string(), |p| p.display().to_string());
+    let name = explicit.map_or("the built-in Noto Sans".to_string(), |p| {
+        p.display().to_string()
+    });
     plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
         .map_err(|_| anyhow::anyhow!("{name} is not a usable TTF font"))
 }
@@ -119,7 +132,12 @@ fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Resul
     let panels: Vec<Panel> = episodes
         .iter()
         .map(|(k, v)| (k, v, "episodes"))
-        .chain(learner.iter().filter(|(_, v)| !v.is_empty()).map(|(k, v)| (k, v, "updates")))
+        .chain(
+            learner
+                .iter()
+                .filter(|(_, v)| !v.is_empty())
+                .map(|(k, v)| (k, v, "updates")),
+        )
         .collect();
     let cols = 3;
     let rows = panels.len().div_ceil(cols);
@@ -128,11 +146,18 @@ fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Resul
     for (area, (name, pts, xlabel)) in root.split_evenly((rows, cols)).iter().zip(&panels) {
         draw_panel(area, name, pts, xlabel, window)?;
     }
-    root.present().with_context(|| format!("writing {}", out.display()))?;
+    root.present()
+        .with_context(|| format!("writing {}", out.display()))?;
     Ok(())
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, plotters::coord::Shift>, name: &str, pts: &[(f64, f64)], xlabel: &str, window: usize) -> Result<()>
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    name: &str,
+    pts: &[(f64, f64)],
+    xlabel: &str,
+    window: usize,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -154,16 +179,24 @@ where
         .draw()
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     chart
-        .draw_series(pts.iter().map(|&(x, y)| Circle::new((x, y), 1, BLUE.mix(0.25).filled())))
+        .draw_series(
+            pts.iter()
+                .map(|&(x, y)| Circle::new((x, y), 1, BLUE.mix(0.25).filled())),
+        )
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     chart
-        .draw_series(LineSeries::new(moving_average(pts, window), RED.stroke_width(2)))
+        .draw_series(LineSeries::new(
+            moving_average(pts, window),
+            RED.stroke_width(2),
+        ))
         .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     Ok(())
 }
 
 fn bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| (lo.min(x), hi.max(x)));
+    let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+        (lo.min(x), hi.max(x))
+    });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -196,7 +229,10 @@ mod tests {
     fn moving_average_uses_a_trailing_window() {
         let p: Vec<(f64, f64)> = (0..5).map(|i| (i as f64, i as f64)).collect();
         let m = moving_average(&p, 2);
-        assert_eq!(m.iter().map(|p| p.1).collect::<Vec<_>>(), vec![0.0, 0.5, 1.5, 2.5, 3.5]);
+        assert_eq!(
+            m.iter().map(|p| p.1).collect::<Vec<_>>(),
+            vec![0.0, 0.5, 1.5, 2.5, 3.5]
+        );
     }
 
     #[test]
@@ -204,7 +240,10 @@ mod tests {
         register_font(None).expect("the built-in font");
         let dir = tempfile::tempdir().unwrap();
         let mut ep = Series::new();
-        ep.insert("return".into(), (0..50).map(|i| (i as f64, -(50 - i) as f64)).collect());
+        ep.insert(
+            "return".into(),
+            (0..50).map(|i| (i as f64, -(50 - i) as f64)).collect(),
+        );
         let out = dir.path().join("c.png");
         draw(&out, &ep, &Series::new(), 5).unwrap();
         let bytes = std::fs::read(&out).unwrap();

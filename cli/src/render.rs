@@ -34,8 +34,19 @@ pub fn run(a: RenderArgs) -> Result<()> {
     let cfg = run_config_of(&dir)?;
     let dev = atoc_model::cpu_device();
     let policies = load_policies(&cfg, Some(dir.as_path()), &dev)?;
-    let settings = ActorSettings { envs: 1, ..cfg.actor.clone() };
-    let mut r = Rollout::new(&cfg.scenario, policies, cfg.method()?, !a.no_comm, settings, a.eval_seed, dev)?;
+    let settings = ActorSettings {
+        envs: 1,
+        ..cfg.actor.clone()
+    };
+    let mut r = Rollout::new(
+        &cfg.scenario,
+        policies,
+        cfg.method,
+        !a.no_comm,
+        settings,
+        a.eval_seed,
+        dev,
+    )?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let steps = cfg.scenario.episode_len();
     let mut written = 0;
@@ -48,12 +59,24 @@ pub fn run(a: RenderArgs) -> Result<()> {
         let edges: Vec<(usize, usize, usize)> = out
             .steps
             .iter()
-            .flat_map(|s| s.groups.iter().flat_map(move |g| g.members.iter().skip(1).map(move |&m| (s.team, g.initiator, m))))
+            .flat_map(|s| {
+                s.groups.iter().flat_map(move |g| {
+                    g.members
+                        .iter()
+                        .skip(1)
+                        .map(move |&m| (s.team, g.initiator, m))
+                })
+            })
             .collect();
         let file = a.out.join(format!("frame-{t:03}.svg"));
-        std::fs::write(&file, r.world.svg(0, &edges)).with_context(|| format!("writing {}", file.display()))?;
+        std::fs::write(&file, r.world.svg(0, &edges))
+            .with_context(|| format!("writing {}", file.display()))?;
         written += 1;
     }
-    println!("wrote {written} frames of {} to {}", cfg.scenario.name(), a.out.display());
+    println!(
+        "wrote {written} frames of {} to {}",
+        cfg.scenario.name(),
+        a.out.display()
+    );
     Ok(())
 }

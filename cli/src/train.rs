@@ -50,9 +50,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
         cfg.validate()?;
     }
     let dir = cfg.run_dir();
-    std::fs::create_dir_all(dir.join("logs")).with_context(|| format!("creating {}", dir.display()))?;
+    std::fs::create_dir_all(dir.join("logs"))
+        .with_context(|| format!("creating {}", dir.display()))?;
     let cfg_path = dir.join("config.toml");
-    std::fs::write(&cfg_path, cfg.to_toml()?).with_context(|| format!("writing {}", cfg_path.display()))?;
+    std::fs::write(&cfg_path, cfg.to_toml()?)
+        .with_context(|| format!("writing {}", cfg_path.display()))?;
     let port = if a.port == 0 { free_port()? } else { a.port };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let stop = signals::stop_flag()?;
@@ -70,15 +72,29 @@ pub fn run(a: TrainArgs) -> Result<()> {
     shutdown(&mut kids);
     let code = outcome?;
     match atoc_learner::checkpoint::latest(&dir.join("checkpoints")) {
-        Some(c) => eprintln!("checkpoint: {}\nmetrics: {}/metrics.jsonl  (atoc plot {})", c.display(), dir.display(), dir.display()),
-        None => eprintln!("no checkpoint was written; see {}/logs/learner.log", dir.display()),
+        Some(c) => eprintln!(
+            "checkpoint: {}\nmetrics: {}/metrics.jsonl  (atoc plot {})",
+            c.display(),
+            dir.display(),
+            dir.display()
+        ),
+        None => eprintln!(
+            "no checkpoint was written; see {}/logs/learner.log",
+            dir.display()
+        ),
     }
-    anyhow::ensure!(code == Some(0), "the learner exited with {code:?}; see {}/logs/learner.log", dir.display());
+    anyhow::ensure!(
+        code == Some(0),
+        "the learner exited with {code:?}; see {}/logs/learner.log",
+        dir.display()
+    );
     Ok(())
 }
 
 fn free_port() -> Result<u16> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
+    Ok(std::net::TcpListener::bind("127.0.0.1:0")?
+        .local_addr()?
+        .port())
 }
 
 fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
@@ -92,15 +108,31 @@ fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
         .with_context(|| format!("starting {} {}", exe.display(), args.join(" ")))
 }
 
-fn spawn_all(cfg: &Path, dir: &Path, endpoint: &str, actors: usize, seed: u64, resume: bool) -> Result<Children> {
+fn spawn_all(
+    cfg: &Path,
+    dir: &Path,
+    endpoint: &str,
+    actors: usize,
+    seed: u64,
+    resume: bool,
+) -> Result<Children> {
     let exe = std::env::current_exe()?;
     let c = cfg.display().to_string();
-    let mut largs = vec!["learner".into(), "--config".into(), c.clone(), "--listen".into(), endpoint.into()];
+    let mut largs = vec![
+        "learner".into(),
+        "--config".into(),
+        c.clone(),
+        "--listen".into(),
+        endpoint.into(),
+    ];
     if resume {
         largs.push("--resume".into());
     }
     let learner = spawn(&exe, &largs, &dir.join("logs/learner.log"))?;
-    let mut kids = Children { learner, actors: Vec::new() };
+    let mut kids = Children {
+        learner,
+        actors: Vec::new(),
+    };
     for k in 0..actors {
         let id = format!("actor-{k}");
         let args: Vec<String> = vec![
@@ -121,12 +153,31 @@ fn spawn_all(cfg: &Path, dir: &Path, endpoint: &str, actors: usize, seed: u64, r
 }
 
 /// Shows progress until the learner exits; forwards a stop request to it. Returns its exit code.
-fn monitor(cfg: &crate::config::RunConfig, endpoint: &str, kids: &mut Children, stop: &std::sync::atomic::AtomicBool, quiet: bool) -> Result<Option<i32>> {
-    let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-    let session = rt.block_on(atoc_proto::open_session(&SessionOptions::peer_connect(endpoint)))?;
+fn monitor(
+    cfg: &crate::config::RunConfig,
+    endpoint: &str,
+    kids: &mut Children,
+    stop: &std::sync::atomic::AtomicBool,
+    quiet: bool,
+) -> Result<Option<i32>> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()?;
+    let session = rt.block_on(atoc_proto::open_session(&SessionOptions::peer_connect(
+        endpoint,
+    )))?;
     // Drop-oldest: a stalled terminal must never hold back the actors' reliable status puts.
-    let lq: MessageQueue<LearnerStatus> = rt.block_on(MessageQueue::subscribe_latest(&session, &keys::learner_status(&cfg.run), 8))?;
-    let aq: MessageQueue<ActorStatus> = rt.block_on(MessageQueue::subscribe_latest(&session, &keys::actor_status_all(&cfg.run), 256))?;
+    let lq: MessageQueue<LearnerStatus> = rt.block_on(MessageQueue::subscribe_latest(
+        &session,
+        &keys::learner_status(&cfg.run),
+        8,
+    ))?;
+    let aq: MessageQueue<ActorStatus> = rt.block_on(MessageQueue::subscribe_latest(
+        &session,
+        &keys::actor_status_all(&cfg.run),
+        256,
+    ))?;
     let bar = progress_bar(cfg, quiet);
     let mut actors: BTreeMap<String, ActorStatus> = BTreeMap::new();
     let mut learner: Option<LearnerStatus> = None;
@@ -143,10 +194,13 @@ fn monitor(cfg: &crate::config::RunConfig, endpoint: &str, kids: &mut Children, 
         }
         for (id, child) in kids.actors.iter_mut() {
             if let Some(st) = child.try_wait()? {
-                bar.println(format!("{id} exited with {st}; training goes on with the others"));
+                bar.println(format!(
+                    "{id} exited with {st}; training goes on with the others"
+                ));
             }
         }
-        kids.actors.retain_mut(|(_, c)| c.try_wait().ok().flatten().is_none());
+        kids.actors
+            .retain_mut(|(_, c)| c.try_wait().ok().flatten().is_none());
         if let Some(s) = lq.drain(64).pop() {
             learner = Some(s.msg);
         }
@@ -183,24 +237,37 @@ fn progress_bar(cfg: &crate::config::RunConfig, quiet: bool) -> ProgressBar {
     };
     if len == 0 {
         let pb = ProgressBar::new_spinner();
-        pb.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}").expect("valid template"));
+        pb.set_style(
+            ProgressStyle::with_template("{spinner} [{elapsed_precise}] {msg}")
+                .expect("valid template"),
+        );
         pb.enable_steady_tick(Duration::from_millis(200));
         return pb;
     }
     let pb = ProgressBar::new(len);
-    let tpl = format!("[{{elapsed_precise}}] {{bar:30}} {{pos}}/{{len}} {unit} (eta {{eta}}) {{msg}}");
+    let tpl =
+        format!("[{{elapsed_precise}}] {{bar:30}} {{pos}}/{{len}} {unit} (eta {{eta}}) {{msg}}");
     pb.set_style(ProgressStyle::with_template(&tpl).expect("valid template"));
     pb
 }
 
 fn progress_position(cfg: &crate::config::RunConfig, l: &LearnerStatus) -> u64 {
-    if cfg.learner.max_updates > 0 { l.updates } else { l.episodes }
+    if cfg.learner.max_updates > 0 {
+        l.updates
+    } else {
+        l.episodes
+    }
 }
 
 fn progress_message(l: Option<&LearnerStatus>, actors: &BTreeMap<String, ActorStatus>) -> String {
-    let Some(l) = l else { return "waiting for the learner".into() };
+    let Some(l) = l else {
+        return "waiting for the learner".into();
+    };
     let phase = if l.warming_up { "warm-up" } else { "training" };
-    let mut s = format!("{phase} | episodes {} | updates {} ({:.1}/s) | v{}", l.episodes, l.updates, l.updates_per_s, l.version);
+    let mut s = format!(
+        "{phase} | episodes {} | updates {} ({:.1}/s) | v{}",
+        l.episodes, l.updates, l.updates_per_s, l.version
+    );
     if !actors.is_empty() {
         let n = actors.len() as f64;
         let ret = actors.values().map(|a| a.recent_return).sum::<f64>() / n;
@@ -252,4 +319,3 @@ fn wait_or_kill(c: &mut Child, grace: Duration) {
     let _ = c.kill();
     let _ = c.wait();
 }
-

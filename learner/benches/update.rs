@@ -24,20 +24,42 @@ const OBS: usize = 32;
 fn joint_steps(rng: &mut StdRng) -> Vec<JointStep> {
     (0..STEPS)
         .map(|_| {
-            let mut v = |n: usize| (0..n).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
-            let groups = (0..4).map(|g| Group { initiator: 4 * g, members: (4 * g..4 * g + 4).collect() }).collect();
-            JointStep { obs: v(AGENTS * OBS), actions: v(AGENTS * 2), rewards: v(AGENTS), next_obs: v(AGENTS * OBS), terminal: false, groups, neighbours: Box::new([]) }
+            let mut v = |n: usize| {
+                (0..n)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect::<Vec<f32>>()
+                    .into_boxed_slice()
+            };
+            let groups = (0..4)
+                .map(|g| Group {
+                    initiator: 4 * g,
+                    members: (4 * g..4 * g + 4).collect(),
+                })
+                .collect();
+            JointStep {
+                obs: v(AGENTS * OBS),
+                actions: v(AGENTS * 2),
+                rewards: v(AGENTS),
+                next_obs: v(AGENTS * OBS),
+                terminal: false,
+                groups,
+                neighbours: Box::new([]),
+            }
         })
         .collect()
 }
 
 /// Groups as an actor forms them: agents uniform in the arena, field = the 3 nearest others.
 fn overlapping_groups(rng: &mut StdRng, n: usize, p: f32) -> Vec<Group> {
-    let pos: Vec<(f32, f32)> = (0..n).map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))).collect();
+    let pos: Vec<(f32, f32)> = (0..n)
+        .map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
+        .collect();
     let fields: Vec<Vec<(usize, f32)>> = (0..n)
         .map(|i| {
-            let mut d: Vec<(usize, f32)> =
-                (0..n).filter(|&j| j != i).map(|j| (j, (pos[i].0 - pos[j].0).hypot(pos[i].1 - pos[j].1))).collect();
+            let mut d: Vec<(usize, f32)> = (0..n)
+                .filter(|&j| j != i)
+                .map(|j| (j, (pos[i].0 - pos[j].0).hypot(pos[i].1 - pos[j].1)))
+                .collect();
             d.sort_by(|a, b| a.1.total_cmp(&b.1));
             d.truncate(3);
             d
@@ -52,8 +74,21 @@ fn n50_steps(rng: &mut StdRng) -> Vec<JointStep> {
     (0..52)
         .map(|_| {
             let groups = overlapping_groups(rng, 50, 0.45);
-            let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
-            JointStep { obs: v(50 * OBS), actions: v(50 * 2), rewards: v(50), next_obs: v(50 * OBS), terminal: false, groups, neighbours: Box::new([]) }
+            let mut v = |k: usize| {
+                (0..k)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect::<Vec<f32>>()
+                    .into_boxed_slice()
+            };
+            JointStep {
+                obs: v(50 * OBS),
+                actions: v(50 * 2),
+                rewards: v(50),
+                next_obs: v(50 * OBS),
+                terminal: false,
+                groups,
+                neighbours: Box::new([]),
+            }
         })
         .collect()
 }
@@ -66,9 +101,17 @@ fn bench(c: &mut Criterion) {
     let refs: Vec<&JointStep> = steps.iter().collect();
     let batch = split(&refs, Method::Atoc, AGENTS, OBS, 2, 0);
     let dev = atoc_model::cpu_device();
-    let mut t = TeamTrainer::new("agents", Method::Atoc, ModelConfig::new(OBS, 2), Hyper::default(), 1, &dev);
+    let mut t = TeamTrainer::new(
+        "agents",
+        Method::Atoc,
+        ModelConfig::new(OBS, 2),
+        Hyper::default(),
+        1,
+        &dev,
+    );
     let mut g = c.benchmark_group("learner");
-    g.sample_size(20).measurement_time(std::time::Duration::from_secs(15));
+    g.sample_size(20)
+        .measurement_time(std::time::Duration::from_secs(15));
     g.bench_function("update_2560", |b| b.iter(|| t.update(&batch)));
 
     let steps = n50_steps(&mut rng);

@@ -43,9 +43,12 @@ pub struct NeighbourBanks {
 
 impl SubBatch {
     fn push_row(&mut self, s: &JointStep, agent: usize, obs_dim: usize, act_dim: usize) {
-        self.obs.extend_from_slice(&s.obs[agent * obs_dim..(agent + 1) * obs_dim]);
-        self.next_obs.extend_from_slice(&s.next_obs[agent * obs_dim..(agent + 1) * obs_dim]);
-        self.actions.extend_from_slice(&s.actions[agent * act_dim..(agent + 1) * act_dim]);
+        self.obs
+            .extend_from_slice(&s.obs[agent * obs_dim..(agent + 1) * obs_dim]);
+        self.next_obs
+            .extend_from_slice(&s.next_obs[agent * obs_dim..(agent + 1) * obs_dim]);
+        self.actions
+            .extend_from_slice(&s.actions[agent * act_dim..(agent + 1) * act_dim]);
         self.rewards.push(s.rewards[agent]);
         self.not_done.push(if s.terminal { 0.0 } else { 1.0 });
         self.agents.push(agent);
@@ -64,7 +67,14 @@ pub struct PhaseBatches {
 
 /// Splits joint steps by how their agents acted under `method`; with `slots > 0` neighbour
 /// slots, also lays out every agent for the neighbours critic.
-pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usize, act_dim: usize, slots: usize) -> PhaseBatches {
+pub fn split(
+    steps: &[&JointStep],
+    method: Method,
+    n_agents: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    slots: usize,
+) -> PhaseBatches {
     let mut out = PhaseBatches::default();
     for s in steps {
         let (solo_start, comm_start) = (out.solo.rows, out.comm.rows);
@@ -78,7 +88,14 @@ pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usi
             Method::Atoc => split_atoc_step(s, n_agents, obs_dim, act_dim, &mut out),
         }
         if slots > 0 {
-            add_neighbours(&mut out, s, n_agents, (solo_start, comm_start), steps.len(), slots);
+            add_neighbours(
+                &mut out,
+                s,
+                n_agents,
+                (solo_start, comm_start),
+                steps.len(),
+                slots,
+            );
         }
     }
     out
@@ -86,8 +103,19 @@ pub fn split(steps: &[&JointStep], method: Method, n_agents: usize, obs_dim: usi
 
 /// Appends joint step `s` to the banks and records, for its rows just added to each phase,
 /// where they and their neighbours sit in the banks.
-fn add_neighbours(out: &mut PhaseBatches, s: &JointStep, n: usize, starts: (usize, usize), n_steps: usize, slots: usize) {
-    let banks = out.neighbours.get_or_insert_with(|| NeighbourBanks { slots, rows: n_steps * n, ..Default::default() });
+fn add_neighbours(
+    out: &mut PhaseBatches,
+    s: &JointStep,
+    n: usize,
+    starts: (usize, usize),
+    n_steps: usize,
+    slots: usize,
+) {
+    let banks = out.neighbours.get_or_insert_with(|| NeighbourBanks {
+        slots,
+        rows: n_steps * n,
+        ..Default::default()
+    });
     let base = banks.actions.len() / (s.actions.len() / n).max(1);
     banks.obs.extend_from_slice(&s.obs);
     banks.actions.extend_from_slice(&s.actions);
@@ -98,15 +126,23 @@ fn add_neighbours(out: &mut PhaseBatches, s: &JointStep, n: usize, starts: (usiz
             let agent = sb.agents[r];
             sb.global_row.push(base + agent);
             for k in 0..slots {
-                let j = s.neighbours.get(agent * slots + k).map_or(n, |&j| j as usize);
+                let j = s
+                    .neighbours
+                    .get(agent * slots + k)
+                    .map_or(n, |&j| j as usize);
                 sb.nb_index.push(if j < n { base + j } else { total });
             }
         }
     }
 }
 
-
-fn split_atoc_step(s: &JointStep, n_agents: usize, obs_dim: usize, act_dim: usize, out: &mut PhaseBatches) {
+fn split_atoc_step(
+    s: &JointStep,
+    n_agents: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    out: &mut PhaseBatches,
+) {
     // Row of each agent in the comm sub-batch, for agents that are in at least one group.
     let mut row_of = vec![usize::MAX; n_agents];
     for g in &s.groups {
@@ -136,7 +172,10 @@ mod tests {
         let obs: Vec<f32> = (0..n).map(|i| i as f32).collect();
         JointStep {
             obs: obs.clone().into(),
-            actions: (0..2 * n).map(|i| (i / 2) as f32).collect::<Vec<_>>().into(),
+            actions: (0..2 * n)
+                .map(|i| (i / 2) as f32)
+                .collect::<Vec<_>>()
+                .into(),
             rewards: obs.iter().map(|x| -x).collect::<Vec<_>>().into(),
             next_obs: obs.iter().map(|x| x + 100.0).collect::<Vec<_>>().into(),
             terminal,
@@ -146,7 +185,10 @@ mod tests {
     }
 
     fn g(members: &[usize]) -> Group {
-        Group { initiator: members[0], members: members.to_vec() }
+        Group {
+            initiator: members[0],
+            members: members.to_vec(),
+        }
     }
 
     #[test]
@@ -162,7 +204,10 @@ mod tests {
         assert_eq!(b.comm.actions[..4], [4.0, 4.0, 1.0, 1.0]);
         assert_eq!(b.comm.rewards[3], -5.0);
         let members: Vec<Vec<usize>> = b.comm.groups.iter().map(|g| g.members.clone()).collect();
-        assert_eq!(members, vec![vec![0, 1, 2], vec![2, 3], vec![4, 5, 6], vec![6, 7]]);
+        assert_eq!(
+            members,
+            vec![vec![0, 1, 2], vec![2, 3], vec![4, 5, 6], vec![6, 7]]
+        );
         assert_eq!(b.comm.groups[3].initiator, 6);
     }
 
@@ -192,8 +237,16 @@ mod tests {
         assert_eq!(b.comm.global_row, vec![2, 0, 6, 4]);
         assert_eq!(b.solo.global_row, vec![1, 3, 5, 7]);
         assert_eq!(b.comm.nb_index[..4], [3, 1, 1, 2]);
-        assert_eq!(b.solo.nb_index[2..4], [2, 8], "agent 3: neighbour 2, then an empty slot");
-        assert_eq!(b.solo.nb_index[6..8], [6, 8], "the second step's rows point into its own bank rows");
+        assert_eq!(
+            b.solo.nb_index[2..4],
+            [2, 8],
+            "agent 3: neighbour 2, then an empty slot"
+        );
+        assert_eq!(
+            b.solo.nb_index[6..8],
+            [6, 8],
+            "the second step's rows point into its own bank rows"
+        );
         assert!(split(&[&s], Method::Atoc, 4, 1, 2, 0).neighbours.is_none());
     }
 }

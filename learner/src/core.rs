@@ -114,17 +114,33 @@ pub struct LearnerCore {
 
 impl LearnerCore {
     /// Fresh networks for each team, seeded per team from `seed` as the actors seed theirs.
-    pub fn new(run: &str, method: Method, teams: Vec<TeamSpec>, settings: LearnerSettings, seed: u64) -> Self {
+    pub fn new(
+        run: &str,
+        method: Method,
+        teams: Vec<TeamSpec>,
+        settings: LearnerSettings,
+        seed: u64,
+    ) -> Self {
         let dev = atoc_model::cpu_device();
         let trainers: Vec<TeamTrainer> = teams
             .iter()
             .enumerate()
             .map(|(i, t)| {
                 let team_seed = atoc_model::team_seed(seed, i);
-                TeamTrainer::new(&t.name, method, t.model.clone(), settings.hyper.clone(), team_seed, &dev)
+                TeamTrainer::new(
+                    &t.name,
+                    method,
+                    t.model.clone(),
+                    settings.hyper.clone(),
+                    team_seed,
+                    &dev,
+                )
             })
             .collect();
-        let replays = teams.iter().map(|t| Replay::new(t.n_agents, settings.replay_capacity)).collect();
+        let replays = teams
+            .iter()
+            .map(|t| Replay::new(t.n_agents, settings.replay_capacity))
+            .collect();
         Self {
             run: run.to_string(),
             method,
@@ -148,7 +164,12 @@ impl LearnerCore {
     /// first: they become the last good copy).
     pub fn restore(&mut self, s: &CheckpointState) {
         self.last_good = self.trainers.clone();
-        self.counters = Counters { updates: s.updates, version: s.version, env_steps: s.env_steps, episodes: s.episodes };
+        self.counters = Counters {
+            updates: s.updates,
+            version: s.version,
+            env_steps: s.env_steps,
+            episodes: s.episodes,
+        };
         self.limiter.restore(s.warmup_end);
     }
 
@@ -178,7 +199,11 @@ impl LearnerCore {
     /// back to the last good copy (counted as `non_finite_weights`). Returns the exports.
     fn ensure_finite(&mut self) -> Vec<Vec<atoc_model::NamedTensor>> {
         let exports: Vec<_> = self.trainers.iter().map(|t| t.export()).collect();
-        if exports.iter().flatten().all(|t| t.data.iter().all(|v| v.is_finite())) {
+        if exports
+            .iter()
+            .flatten()
+            .all(|t| t.data.iter().all(|v| v.is_finite()))
+        {
             self.last_good = self.trainers.clone();
             return exports;
         }
@@ -206,12 +231,14 @@ impl LearnerCore {
 
     /// Takes an experience batch that arrived under `key`; a refusal is counted under its reason.
     pub fn ingest_experience(&mut self, key: &str, msg: &ExperienceBatch) -> Result<(), Reject> {
-        self.try_ingest_experience(key, msg).inspect_err(|r| self.count_reject(r))
+        self.try_ingest_experience(key, msg)
+            .inspect_err(|r| self.count_reject(r))
     }
 
     /// Queues an actor-episode's ΔQ for an attention step; a refusal is counted under its reason.
     pub fn ingest_delta_q(&mut self, key: &str, msg: DeltaQBatch) -> Result<(), Reject> {
-        self.try_ingest_delta_q(key, msg).inspect_err(|r| self.count_reject(r))
+        self.try_ingest_delta_q(key, msg)
+            .inspect_err(|r| self.count_reject(r))
     }
 
     fn count_reject(&mut self, r: &Reject) {
@@ -220,14 +247,24 @@ impl LearnerCore {
 
     fn team_of(&self, key: &str, actor: &str) -> Result<(usize, String), Reject> {
         let (team, actor) = ingest::stream_of(key, &self.run, actor)?;
-        let ti = self.teams.iter().position(|t| t.name == team).ok_or(Reject::UnknownTeam(team))?;
+        let ti = self
+            .teams
+            .iter()
+            .position(|t| t.name == team)
+            .ok_or(Reject::UnknownTeam(team))?;
         Ok((ti, actor))
     }
 
     fn try_ingest_experience(&mut self, key: &str, m: &ExperienceBatch) -> Result<(), Reject> {
         let (ti, actor) = self.team_of(key, &m.actor)?;
         let spec = &self.teams[ti];
-        let steps = ingest::joint_steps(m, spec.n_agents, spec.model.obs_dim, spec.model.act_dim, spec.model.critic_slots())?;
+        let steps = ingest::joint_steps(
+            m,
+            spec.n_agents,
+            spec.model.obs_dim,
+            spec.model.act_dim,
+            spec.model.critic_slots(),
+        )?;
         let n_steps = steps.len() as u64;
         self.interval.agent_steps += n_steps * spec.n_agents as u64;
         for s in steps {
@@ -240,7 +277,8 @@ impl LearnerCore {
         if paced {
             self.counters.env_steps += n_steps;
             self.interval.env_steps += n_steps;
-            self.counters.episodes += m.steps.iter().filter(|s| s.terminal || s.truncated).count() as u64;
+            self.counters.episodes +=
+                m.steps.iter().filter(|s| s.terminal || s.truncated).count() as u64;
             self.maybe_end_warmup();
         }
         Ok(())
@@ -254,7 +292,11 @@ impl LearnerCore {
             && self.replays.iter().all(|r| !r.is_empty())
         {
             self.limiter.end_warmup(self.counters.env_steps);
-            tracing::info!(env_steps = self.counters.env_steps, episodes = self.counters.episodes, "warm-up done, training starts");
+            tracing::info!(
+                env_steps = self.counters.env_steps,
+                episodes = self.counters.episodes,
+                "warm-up done, training starts"
+            );
         }
     }
 
@@ -262,7 +304,10 @@ impl LearnerCore {
         let (ti, actor) = self.team_of(key, &m.actor)?;
         let want = self.teams[ti].model.thought_dim;
         if m.thought_dim as usize != want {
-            return Err(Reject::Shape(format!("ΔQ thought_dim {} but team {} thinks in {want}", m.thought_dim, self.teams[ti].name)));
+            return Err(Reject::Shape(format!(
+                "ΔQ thought_dim {} but team {} thinks in {want}",
+                m.thought_dim, self.teams[ti].name
+            )));
         }
         ingest::within("thoughts", &m.thoughts.data, ingest::bounds::THOUGHT)?;
         ingest::within("delta_q", &m.delta_q.data, ingest::bounds::DELTA_Q)?;
@@ -290,13 +335,20 @@ impl LearnerCore {
         if let Some(done) = self.attention_step() {
             return Some(Work::Attention(done));
         }
-        if !self.limiter.may_update(self.counters.env_steps, self.counters.updates) {
+        if !self
+            .limiter
+            .may_update(self.counters.env_steps, self.counters.updates)
+        {
             return None;
         }
-        let stats: Vec<UpdateStats> = (0..self.trainers.len()).map(|ti| self.update_team(ti)).collect();
+        let stats: Vec<UpdateStats> = (0..self.trainers.len())
+            .map(|ti| self.update_team(ti))
+            .collect();
         // Counted as done either way, so the update ratio advances and no actor waits on it.
         self.counters.updates += 1;
-        if stats.iter().any(|s| !(s.critic_loss.is_finite() && s.actor_loss.is_finite() && s.q_mean.is_finite())) {
+        if stats.iter().any(|s| {
+            !(s.critic_loss.is_finite() && s.actor_loss.is_finite() && s.q_mean.is_finite())
+        }) {
             self.roll_back("non_finite_update");
             return Some(Work::Update);
         }
@@ -322,7 +374,12 @@ impl LearnerCore {
             self.attention_updates += 1;
             self.interval.attention += stats.loss;
             self.interval.attention_n += 1;
-            return Some(AttentionDone { team: self.teams[p.team].name.clone(), actor: p.actor, episode: p.episode, stats });
+            return Some(AttentionDone {
+                team: self.teams[p.team].name.clone(),
+                actor: p.actor,
+                episode: p.episode,
+                stats,
+            });
         }
         None
     }
@@ -331,7 +388,14 @@ impl LearnerCore {
         let spec = &self.teams[ti];
         let sample = self.replays[ti].sample(&mut self.rng, self.settings.batch_rows);
         let m = &spec.model;
-        let batch = split(&sample, self.method, spec.n_agents, m.obs_dim, m.act_dim, m.critic_slots());
+        let batch = split(
+            &sample,
+            self.method,
+            spec.n_agents,
+            m.obs_dim,
+            m.act_dim,
+            m.critic_slots(),
+        );
         self.trainers[ti].update(&batch)
     }
 
@@ -344,7 +408,14 @@ impl LearnerCore {
         self.trainers
             .iter()
             .zip(exports)
-            .map(|(t, e)| Weights::new(v, self.method.as_str(), &t.team, e.into_iter().map(to_wire).collect()))
+            .map(|(t, e)| {
+                Weights::new(
+                    v,
+                    self.method.as_str(),
+                    &t.team,
+                    e.into_iter().map(to_wire).collect(),
+                )
+            })
             .collect()
     }
 
@@ -393,7 +464,11 @@ impl LearnerCore {
 }
 
 fn to_wire(t: atoc_model::NamedTensor) -> atoc_proto::NamedTensor {
-    atoc_proto::NamedTensor { name: t.name, shape: t.shape.iter().map(|&d| d as u32).collect(), data: t.data }
+    atoc_proto::NamedTensor {
+        name: t.name,
+        shape: t.shape.iter().map(|&d| d as u32).collect(),
+        data: t.data,
+    }
 }
 
 #[cfg(test)]
@@ -438,13 +513,20 @@ mod tests {
             slack_steps: 5,
             ..LearnerSettings::default()
         };
-        let team = TeamSpec { name: "agents".into(), n_agents: N, model: model() };
+        let team = TeamSpec {
+            name: "agents".into(),
+            n_agents: N,
+            model: model(),
+        };
         LearnerCore::new("r", Method::Atoc, vec![team], settings, 3)
     }
 
     /// `len` steps of one env from actor `a`; the last ends the episode when `ends`.
     fn batch(actor: &str, seq: u64, len: usize, ends: bool) -> ExperienceBatch {
-        let m = |rows: usize, cols: usize| F32Array { shape: vec![rows as u32, cols as u32], data: vec![0.1; rows * cols] };
+        let m = |rows: usize, cols: usize| F32Array {
+            shape: vec![rows as u32, cols as u32],
+            data: vec![0.1; rows * cols],
+        };
         let step = |i: usize| Step {
             obs: m(N, OBS),
             actions: m(N, 2),
@@ -476,8 +558,17 @@ mod tests {
             episode: 0,
             policy_version: 0,
             thought_dim: THOUGHT as u32,
-            thoughts: F32Array::matrix(k as u32, THOUGHT as u32, (0..k * THOUGHT).map(|i| (i % 7) as f32 / 7.0).collect()).unwrap(),
-            delta_q: F32Array::vector((0..k).map(|i| if i % 2 == 0 { 0.3 } else { -0.2 }).collect()),
+            thoughts: F32Array::matrix(
+                k as u32,
+                THOUGHT as u32,
+                (0..k * THOUGHT).map(|i| (i % 7) as f32 / 7.0).collect(),
+            )
+            .unwrap(),
+            delta_q: F32Array::vector(
+                (0..k)
+                    .map(|i| if i % 2 == 0 { 0.3 } else { -0.2 })
+                    .collect(),
+            ),
         }
     }
 
@@ -492,13 +583,23 @@ mod tests {
     #[test]
     fn warm_up_ends_after_its_episodes_then_updates_follow_the_ratio() {
         let mut c = core(2);
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true)).unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true))
+            .unwrap();
         assert!(c.step().is_none(), "one episode of two: still warming up");
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 5, true)).unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 5, true))
+            .unwrap();
         assert!(!c.warming_up());
-        assert!(c.step().is_none(), "no step collected since warm-up ended: no update owed");
-        assert_eq!(c.status(BTreeMap::new()).allowed_steps, 10 + 5, "warm-up end + slack");
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 2, 3, false)).unwrap();
+        assert!(
+            c.step().is_none(),
+            "no step collected since warm-up ended: no update owed"
+        );
+        assert_eq!(
+            c.status(BTreeMap::new()).allowed_steps,
+            10 + 5,
+            "warm-up end + slack"
+        );
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 2, 3, false))
+            .unwrap();
         let work = run_all(&mut c);
         assert_eq!(work.len(), 3, "one update per collected step");
         assert!(work.iter().all(|w| matches!(w, Work::Update)));
@@ -513,34 +614,80 @@ mod tests {
         let mut c = core(1);
         let dq_key = keys::dq("r", "agents", "a0");
         c.ingest_delta_q(&dq_key, delta_q("a0", 6)).unwrap();
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true)).unwrap();
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 1, false)).unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true))
+            .unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 1, false))
+            .unwrap();
         c.ingest_delta_q(&dq_key, delta_q("a0", 6)).unwrap();
         let work = run_all(&mut c);
         assert_eq!(work.len(), 2, "{work:?}");
-        let Work::Attention(done) = &work[0] else { panic!("attention first: {work:?}") };
-        assert_eq!((done.team.as_str(), done.actor.as_str(), done.stats.samples), ("agents", "a0", 6));
+        let Work::Attention(done) = &work[0] else {
+            panic!("attention first: {work:?}")
+        };
+        assert_eq!(
+            (done.team.as_str(), done.actor.as_str(), done.stats.samples),
+            ("agents", "a0", 6)
+        );
         assert!((done.stats.dq_positive - 0.5).abs() < 1e-9);
         assert!(matches!(work[1], Work::Update));
-        assert_eq!(c.status(BTreeMap::new()).attention_updates, 1, "the warm-up batch was not trained on");
+        assert_eq!(
+            c.status(BTreeMap::new()).attention_updates,
+            1,
+            "the warm-up batch was not trained on"
+        );
     }
 
     #[test]
     fn refusals_are_counted_by_reason_and_change_nothing() {
         let mut c = core(1);
         let refused = [
-            (keys::experience("other-run", "agents", "a0"), batch("a0", 0, 2, true), "key"),
+            (
+                keys::experience("other-run", "agents", "a0"),
+                batch("a0", 0, 2, true),
+                "key",
+            ),
             (exp_key("a1"), batch("a0", 0, 2, true), "key"),
-            (keys::experience("r", "wolves", "a0"), batch("a0", 0, 2, true), "unknown_team"),
-            (exp_key("a0"), ExperienceBatch { obs_dim: 9, ..batch("a0", 0, 2, true) }, "shape_mismatch"),
+            (
+                keys::experience("r", "wolves", "a0"),
+                batch("a0", 0, 2, true),
+                "unknown_team",
+            ),
+            (
+                exp_key("a0"),
+                ExperienceBatch {
+                    obs_dim: 9,
+                    ..batch("a0", 0, 2, true)
+                },
+                "shape_mismatch",
+            ),
         ];
         for (key, b, reason) in refused {
-            assert_eq!(c.ingest_experience(&key, &b).unwrap_err().reason(), reason, "{key}");
+            assert_eq!(
+                c.ingest_experience(&key, &b).unwrap_err().reason(),
+                reason,
+                "{key}"
+            );
         }
-        let bad_dq = DeltaQBatch { thought_dim: 3, ..delta_q("a0", 2) };
-        assert_eq!(c.ingest_delta_q(&keys::dq("r", "agents", "a0"), bad_dq).unwrap_err().reason(), "shape_mismatch");
+        let bad_dq = DeltaQBatch {
+            thought_dim: 3,
+            ..delta_q("a0", 2)
+        };
+        assert_eq!(
+            c.ingest_delta_q(&keys::dq("r", "agents", "a0"), bad_dq)
+                .unwrap_err()
+                .reason(),
+            "shape_mismatch"
+        );
         let st = c.status(BTreeMap::from([("decode".to_string(), 2)]));
-        assert_eq!(st.rejected, BTreeMap::from([("decode".into(), 2), ("key".into(), 2), ("shape_mismatch".into(), 2), ("unknown_team".into(), 1)]));
+        assert_eq!(
+            st.rejected,
+            BTreeMap::from([
+                ("decode".into(), 2),
+                ("key".into(), 2),
+                ("shape_mismatch".into(), 2),
+                ("unknown_team".into(), 1)
+            ])
+        );
         assert_eq!((st.env_steps, st.episodes, st.buffer_fill), (0, 0, 0));
         assert!(st.per_actor.is_empty());
     }
@@ -548,20 +695,35 @@ mod tests {
     #[test]
     fn floods_of_delta_q_and_of_sender_names_stay_bounded() {
         let mut c = core(1);
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true)).unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true))
+            .unwrap();
         for i in 0..(MAX_PENDING_DELTA_Q + 36) {
-            c.ingest_delta_q(&keys::dq("r", "agents", "a0"), DeltaQBatch { episode: i as u64, ..delta_q("a0", 2) }).unwrap();
+            c.ingest_delta_q(
+                &keys::dq("r", "agents", "a0"),
+                DeltaQBatch {
+                    episode: i as u64,
+                    ..delta_q("a0", 2)
+                },
+            )
+            .unwrap();
         }
         assert_eq!(c.status(BTreeMap::new()).rejected["delta_q_backlog"], 36);
-        let Some(Work::Attention(first)) = c.step() else { panic!("an attention step") };
-        assert_eq!(first.episode, 36, "the oldest batches were the ones dropped");
+        let Some(Work::Attention(first)) = c.step() else {
+            panic!("an attention step")
+        };
+        assert_eq!(
+            first.episode, 36,
+            "the oldest batches were the ones dropped"
+        );
         for i in 0..(MAX_SENDERS + 100) {
             let name = format!("n{i}");
-            c.ingest_experience(&exp_key(&name), &batch(&name, 0, 1, false)).unwrap();
+            c.ingest_experience(&exp_key(&name), &batch(&name, 0, 1, false))
+                .unwrap();
         }
         let st = c.status(BTreeMap::new());
         assert_eq!(st.per_actor.len(), MAX_SENDERS);
-        st.validate().expect("the status stays within the protocol's limits");
+        st.validate()
+            .expect("the status stays within the protocol's limits");
     }
 
     #[test]
@@ -569,21 +731,43 @@ mod tests {
         let mut c = core(1);
         let mut b = batch("a0", 0, 2, true);
         b.steps[1].obs.data[3] = 3.4e38;
-        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
+        assert_eq!(
+            c.ingest_experience(&exp_key("a0"), &b)
+                .unwrap_err()
+                .reason(),
+            "extreme_value"
+        );
         let mut b = batch("a0", 0, 2, true);
         b.steps[0].actions.data[0] = 1.5;
-        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
+        assert_eq!(
+            c.ingest_experience(&exp_key("a0"), &b)
+                .unwrap_err()
+                .reason(),
+            "extreme_value"
+        );
         let mut b = batch("a0", 0, 2, true);
         b.steps[0].rewards.data[2] = -1e9;
-        assert_eq!(c.ingest_experience(&exp_key("a0"), &b).unwrap_err().reason(), "extreme_value");
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true)).unwrap();
+        assert_eq!(
+            c.ingest_experience(&exp_key("a0"), &b)
+                .unwrap_err()
+                .reason(),
+            "extreme_value"
+        );
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true))
+            .unwrap();
         let mut dq = delta_q("a0", 4);
         dq.delta_q.data[1] = -3.4e38;
         let dq_key = keys::dq("r", "agents", "a0");
-        assert_eq!(c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(), "extreme_value");
+        assert_eq!(
+            c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(),
+            "extreme_value"
+        );
         let mut dq = delta_q("a0", 4);
         dq.thoughts.data[5] = 1e20;
-        assert_eq!(c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(), "extreme_value");
+        assert_eq!(
+            c.ingest_delta_q(&dq_key, dq).unwrap_err().reason(),
+            "extreme_value"
+        );
         assert_eq!(c.status(BTreeMap::new()).rejected["extreme_value"], 5);
         assert_eq!(c.counters().env_steps, 2, "only the clean batch counted");
     }
@@ -591,17 +775,42 @@ mod tests {
     #[test]
     fn updates_that_go_non_finite_are_rolled_back_and_never_published() {
         // An absurd learning rate drives the weights to ±inf within a few Adam steps.
-        let mut c = core_with(1, Hyper { lr_critic: 1e38, lr_actor: 1e38, ..Hyper::default() });
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true)).unwrap();
-        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 20, false)).unwrap();
+        let mut c = core_with(
+            1,
+            Hyper {
+                lr_critic: 1e38,
+                lr_actor: 1e38,
+                ..Hyper::default()
+            },
+        );
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true))
+            .unwrap();
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 20, false))
+            .unwrap();
         let work = run_all(&mut c);
-        assert_eq!(work.len(), 20, "every owed update ran (or was skipped) and the ratio advanced");
+        assert_eq!(
+            work.len(),
+            20,
+            "every owed update ran (or was skipped) and the ratio advanced"
+        );
         for w in c.weights() {
-            assert!(w.tensors.iter().all(|t| t.data.iter().all(|v| v.is_finite())), "published weights are finite");
+            assert!(
+                w.tensors
+                    .iter()
+                    .all(|t| t.data.iter().all(|v| v.is_finite())),
+                "published weights are finite"
+            );
         }
         let rejected = c.status(BTreeMap::new()).rejected;
-        let rolled: u64 = ["non_finite_update", "non_finite_weights"].iter().filter_map(|r| rejected.get(*r)).sum();
+        let rolled: u64 = ["non_finite_update", "non_finite_weights"]
+            .iter()
+            .filter_map(|r| rejected.get(*r))
+            .sum();
         assert!(rolled > 0, "the blow-up was seen and counted: {rejected:?}");
-        assert!(c.finite_trainers().iter().all(|t| t.export().iter().all(|n| n.data.iter().all(|v| v.is_finite()))));
+        assert!(c.finite_trainers().iter().all(|t| {
+            t.export()
+                .iter()
+                .all(|n| n.data.iter().all(|v| v.is_finite()))
+        }));
     }
 }

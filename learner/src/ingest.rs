@@ -50,7 +50,10 @@ pub mod bounds {
 pub fn within(field: &str, values: &[f32], bound: f32) -> Result<(), Reject> {
     match values.iter().position(|v| v.abs() > bound) {
         None => Ok(()),
-        Some(i) => Err(Reject::Extreme(format!("{field}[{i}] = {} is outside ±{bound}", values[i]))),
+        Some(i) => Err(Reject::Extreme(format!(
+            "{field}[{i}] = {} is outside ±{bound}",
+            values[i]
+        ))),
     }
 }
 
@@ -58,17 +61,28 @@ pub fn within(field: &str, values: &[f32], bound: f32) -> Result<(), Reject> {
 pub fn stream_of(key: &str, run: &str, msg_actor: &str) -> Result<(String, String), Reject> {
     let k = atoc_proto::keys::parse_stream_key(key).map_err(|e| Reject::Key(e.to_string()))?;
     if k.run != run {
-        return Err(Reject::Key(format!("{key}: run {:?} is not this run {run:?}", k.run)));
+        return Err(Reject::Key(format!(
+            "{key}: run {:?} is not this run {run:?}",
+            k.run
+        )));
     }
     if k.actor != msg_actor {
-        return Err(Reject::Key(format!("{key}: message says actor {msg_actor:?}")));
+        return Err(Reject::Key(format!(
+            "{key}: message says actor {msg_actor:?}"
+        )));
     }
     Ok((k.team.to_string(), k.actor.to_string()))
 }
 
 /// The batch's steps as replay entries, if they fit the team: its sizes, and `slots` neighbour
 /// slots per agent when the team's critic reads neighbours (0: any sent are dropped).
-pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim: usize, slots: usize) -> Result<Vec<JointStep>, Reject> {
+pub fn joint_steps(
+    b: &ExperienceBatch,
+    n_agents: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    slots: usize,
+) -> Result<Vec<JointStep>, Reject> {
     let got = (b.n_agents as usize, b.obs_dim as usize, b.act_dim as usize);
     if got != (n_agents, obs_dim, act_dim) {
         return Err(Reject::Shape(format!(
@@ -77,7 +91,11 @@ pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim
             (n_agents, obs_dim, act_dim)
         )));
     }
-    if let Some(s) = b.steps.iter().find(|s| slots > 0 && s.neighbour_slots(b.n_agents) != slots) {
+    if let Some(s) = b
+        .steps
+        .iter()
+        .find(|s| slots > 0 && s.neighbour_slots(b.n_agents) != slots)
+    {
         return Err(Reject::Shape(format!(
             "batch from {} has {} neighbour slots per agent, the team's critic reads {slots}",
             b.actor,
@@ -101,9 +119,16 @@ pub fn joint_steps(b: &ExperienceBatch, n_agents: usize, obs_dim: usize, act_dim
             groups: s
                 .groups
                 .iter()
-                .map(|g| Group { initiator: g.initiator as usize, members: g.members.iter().map(|&m| m as usize).collect() })
+                .map(|g| Group {
+                    initiator: g.initiator as usize,
+                    members: g.members.iter().map(|&m| m as usize).collect(),
+                })
                 .collect(),
-            neighbours: if slots > 0 { s.neighbours.clone().into() } else { Box::new([]) },
+            neighbours: if slots > 0 {
+                s.neighbours.clone().into()
+            } else {
+                Box::new([])
+            },
         })
         .collect())
 }
@@ -114,9 +139,27 @@ mod tests {
 
     #[test]
     fn keys_of_other_runs_or_actors_are_refused() {
-        assert_eq!(stream_of("atoc/r1/exp/agents/a0", "r1", "a0").unwrap(), ("agents".into(), "a0".into()));
-        assert_eq!(stream_of("atoc/r2/exp/agents/a0", "r1", "a0").unwrap_err().reason(), "key");
-        assert_eq!(stream_of("atoc/r1/exp/agents/a0", "r1", "a1").unwrap_err().reason(), "key");
-        assert_eq!(stream_of("atoc/r1/weights/agents", "r1", "a1").unwrap_err().reason(), "key");
+        assert_eq!(
+            stream_of("atoc/r1/exp/agents/a0", "r1", "a0").unwrap(),
+            ("agents".into(), "a0".into())
+        );
+        assert_eq!(
+            stream_of("atoc/r2/exp/agents/a0", "r1", "a0")
+                .unwrap_err()
+                .reason(),
+            "key"
+        );
+        assert_eq!(
+            stream_of("atoc/r1/exp/agents/a0", "r1", "a1")
+                .unwrap_err()
+                .reason(),
+            "key"
+        );
+        assert_eq!(
+            stream_of("atoc/r1/weights/agents", "r1", "a1")
+                .unwrap_err()
+                .reason(),
+            "key"
+        );
     }
 }

@@ -14,7 +14,11 @@ pub struct Limiter {
 
 impl Limiter {
     pub fn new(updates_per_step: f64, slack_steps: u64) -> Self {
-        Self { updates_per_step, slack_steps, warmup_end: None }
+        Self {
+            updates_per_step,
+            slack_steps,
+            warmup_end: None,
+        }
     }
 
     pub fn warming_up(&self) -> bool {
@@ -39,7 +43,9 @@ impl Limiter {
     pub fn may_update(&self, collected: u64, updates: u64) -> bool {
         match self.warmup_end {
             None => false,
-            Some(w) => (updates + 1) as f64 <= self.updates_per_step * collected.saturating_sub(w) as f64,
+            Some(w) => {
+                (updates + 1) as f64 <= self.updates_per_step * collected.saturating_sub(w) as f64
+            }
         }
     }
 
@@ -47,7 +53,9 @@ impl Limiter {
     pub fn allowed_steps(&self, updates: u64) -> u64 {
         match self.warmup_end {
             None => u64::MAX,
-            Some(w) => w + (updates as f64 / self.updates_per_step).ceil() as u64 + self.slack_steps,
+            Some(w) => {
+                w + (updates as f64 / self.updates_per_step).ceil() as u64 + self.slack_steps
+            }
         }
     }
 }

@@ -76,7 +76,9 @@ impl MetricsLog {
     /// Appends to an existing log (a resumed run continues its curve).
     pub fn open(path: &Path) -> std::io::Result<Self> {
         let f = OpenOptions::new().create(true).append(true).open(path)?;
-        Ok(Self { out: BufWriter::new(f) })
+        Ok(Self {
+            out: BufWriter::new(f),
+        })
     }
 
     pub fn write<T: Serialize>(&mut self, line: &T) -> std::io::Result<()> {
@@ -109,10 +111,17 @@ mod tests {
             metrics: &m,
         };
         MetricsLog::open(&p).unwrap().write(&ep).unwrap();
-        let iv = IntervalLine { kind: "interval", updates: 10, ..Default::default() };
+        let iv = IntervalLine {
+            kind: "interval",
+            updates: 10,
+            ..Default::default()
+        };
         MetricsLog::open(&p).unwrap().write(&iv).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
-        let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
         assert_eq!(lines.len(), 2);
         assert_eq!(lines[0]["return"], -12.5);
         assert_eq!(lines[0]["metrics"]["collisions"], 3.0);

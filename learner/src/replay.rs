@@ -34,7 +34,13 @@ impl Replay {
     /// Room for `capacity_steps` joint steps (at least one).
     pub fn new(n_agents: usize, capacity_steps: usize) -> Self {
         let capacity_steps = capacity_steps.max(1);
-        Self { n_agents, capacity_steps, steps: Vec::new(), next: 0, inserted: 0 }
+        Self {
+            n_agents,
+            capacity_steps,
+            steps: Vec::new(),
+            next: 0,
+            inserted: 0,
+        }
     }
 
     pub fn n_agents(&self) -> usize {
@@ -62,7 +68,10 @@ impl Replay {
 
     /// Agent transitions held now and the most it can hold.
     pub fn fill(&self) -> (u64, u64) {
-        ((self.steps.len() * self.n_agents) as u64, (self.capacity_steps * self.n_agents) as u64)
+        (
+            (self.steps.len() * self.n_agents) as u64,
+            (self.capacity_steps * self.n_agents) as u64,
+        )
     }
 
     /// Joint steps ever inserted.
@@ -77,7 +86,9 @@ impl Replay {
             return Vec::new();
         }
         let n = min_rows.div_ceil(self.n_agents.max(1)).max(1);
-        (0..n).map(|_| &self.steps[rng.random_range(0..self.steps.len())]).collect()
+        (0..n)
+            .map(|_| &self.steps[rng.random_range(0..self.steps.len())])
+            .collect()
     }
 }
 
@@ -123,7 +134,10 @@ mod tests {
         let b = r.sample(&mut rng, 2560);
         assert_eq!(b.len(), 52); // 52 * 50 = 2600 >= 2560 > 51 * 50
         let distinct: std::collections::BTreeSet<u32> = b.iter().map(|s| s.obs[0] as u32).collect();
-        assert!(distinct.len() > 30, "uniform sampling should spread over the buffer");
+        assert!(
+            distinct.len() > 30,
+            "uniform sampling should spread over the buffer"
+        );
         assert!(Replay::new(5, 2).sample(&mut rng, 10).is_empty());
     }
 }

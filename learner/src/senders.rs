@@ -28,7 +28,14 @@ pub struct SenderBook {
 impl SenderBook {
     pub fn new(capacity: usize) -> Self {
         assert!(capacity > 0, "a sender book needs room for one sender");
-        Self { capacity, counts: BTreeMap::new(), heard: BTreeMap::new(), clock: 0, seq_gaps: 0, evicted: 0 }
+        Self {
+            capacity,
+            counts: BTreeMap::new(),
+            heard: BTreeMap::new(),
+            clock: 0,
+            seq_gaps: 0,
+            evicted: 0,
+        }
     }
 
     /// Records one batch of `steps` env steps with sequence number `seq` from `actor`.
@@ -51,7 +58,12 @@ impl SenderBook {
     }
 
     fn evict_oldest(&mut self) {
-        if let Some(name) = self.heard.iter().min_by_key(|&(_, &t)| t).map(|(n, _)| n.clone()) {
+        if let Some(name) = self
+            .heard
+            .iter()
+            .min_by_key(|&(_, &t)| t)
+            .map(|(n, _)| n.clone())
+        {
             self.heard.remove(&name);
             self.counts.remove(&name);
             self.evicted += 1;
@@ -99,7 +111,10 @@ mod tests {
             }
         }
         assert_eq!(b.counts().len(), 8);
-        assert!(b.counts().contains_key("live"), "the sender heard most often stays");
+        assert!(
+            b.counts().contains_key("live"),
+            "the sender heard most often stays"
+        );
         assert_eq!(b.counts()["live"].last_seq, 9_999 / 4);
         assert_eq!(b.evicted(), 10_001 - 8);
     }

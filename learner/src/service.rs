@@ -15,7 +15,8 @@ use atoc_proto::zenoh::Session;
 use atoc_proto::zenoh::pubsub::Publisher;
 use atoc_proto::zenoh::query::Queryable;
 use atoc_proto::{
-    ActorStatus, DeltaQBatch, ExperienceBatch, LatestBytes, LearnerStatus, MessageQueue, Received, SessionOptions, keys,
+    ActorStatus, DeltaQBatch, ExperienceBatch, LatestBytes, LearnerStatus, MessageQueue, Received,
+    SessionOptions, keys,
 };
 
 use crate::checkpoint;
@@ -70,11 +71,14 @@ struct Links {
 
 impl Links {
     async fn open(cfg: &LearnerConfig) -> Result<Self> {
-        let session = atoc_proto::open_session(&cfg.session).await.with_context(|| cfg.session.open_hint("learner"))?;
+        let session = atoc_proto::open_session(&cfg.session)
+            .await
+            .with_context(|| cfg.session.open_hint("learner"))?;
         let run = &cfg.run;
         let exp = MessageQueue::subscribe(&session, &keys::experience_all(run), EXP_QUEUE).await?;
         let dq = MessageQueue::subscribe(&session, &keys::dq_all(run), SMALL_QUEUE).await?;
-        let actor_status = MessageQueue::subscribe(&session, &keys::actor_status_all(run), SMALL_QUEUE).await?;
+        let actor_status =
+            MessageQueue::subscribe(&session, &keys::actor_status_all(run), SMALL_QUEUE).await?;
         let mut weights_pub = Vec::new();
         let mut weights_latest = Vec::new();
         let mut queryables = Vec::new();
@@ -88,7 +92,8 @@ impl Links {
         let status_key = keys::learner_status(run);
         let status_pub = atoc_proto::status_publisher(&session, &status_key).await?;
         let status_latest = LatestBytes::default();
-        queryables.push(atoc_proto::serve_latest(&session, &status_key, status_latest.clone()).await?);
+        queryables
+            .push(atoc_proto::serve_latest(&session, &status_key, status_latest.clone()).await?);
         Ok(Self {
             session,
             exp,
@@ -113,7 +118,11 @@ struct Timing {
 
 impl Timing {
     fn new() -> Self {
-        Self { start: Instant::now(), update_time: Duration::ZERO, idle_time: Duration::ZERO }
+        Self {
+            start: Instant::now(),
+            update_time: Duration::ZERO,
+            idle_time: Duration::ZERO,
+        }
     }
 
     fn secs(&self) -> f64 {
@@ -141,7 +150,9 @@ struct Learner {
 pub fn run(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<LearnerSummary> {
     cfg.settings.validate()?;
     for t in &cfg.teams {
-        t.model.validate().with_context(|| format!("team {}", t.name))?;
+        t.model
+            .validate()
+            .with_context(|| format!("team {}", t.name))?;
     }
     let mut l = Learner::new(cfg)?;
     let reason = l.run_loop(&stop)?;
@@ -149,17 +160,38 @@ pub fn run(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<LearnerSummary> 
     l.publish_status()?;
     let c = l.core.counters();
     tracing::info!(updates = c.updates, checkpoint = %checkpoint.display(), "learner stopped: {reason}");
-    Ok(LearnerSummary { updates: c.updates, env_steps: c.env_steps, episodes: c.episodes, checkpoint, reason })
+    Ok(LearnerSummary {
+        updates: c.updates,
+        env_steps: c.env_steps,
+        episodes: c.episodes,
+        checkpoint,
+        reason,
+    })
 }
 
 impl Learner {
     fn new(cfg: LearnerConfig) -> Result<Self> {
-        std::fs::create_dir_all(&cfg.run_dir).with_context(|| format!("creating run dir {}", cfg.run_dir.display()))?;
-        let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(1).enable_all().build()?;
-        let mut core = LearnerCore::new(&cfg.run, cfg.method, cfg.teams.clone(), cfg.settings.clone(), cfg.seed);
+        std::fs::create_dir_all(&cfg.run_dir)
+            .with_context(|| format!("creating run dir {}", cfg.run_dir.display()))?;
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(1)
+            .enable_all()
+            .build()?;
+        let mut core = LearnerCore::new(
+            &cfg.run,
+            cfg.method,
+            cfg.teams.clone(),
+            cfg.settings.clone(),
+            cfg.seed,
+        );
         let ckpt_root = cfg.run_dir.join("checkpoints");
         if cfg.resume {
-            let (dir, s) = checkpoint::resume(&ckpt_root, core.trainers_mut(), cfg.method.as_str(), &cfg.config_json)?;
+            let (dir, s) = checkpoint::resume(
+                &ckpt_root,
+                core.trainers_mut(),
+                cfg.method.as_str(),
+                &cfg.config_json,
+            )?;
             core.restore(&s);
             tracing::info!(checkpoint = %dir.display(), updates = s.updates, "resumed");
         }
@@ -304,7 +336,8 @@ impl Learner {
         let s = &self.cfg.settings;
         let updates = self.core.counters().updates;
         let due_updates = updates >= self.updates_at_publish + s.publish_every_updates;
-        let due_time = self.last_publish.elapsed().as_secs_f64() >= s.publish_every_s && updates > self.updates_at_publish;
+        let due_time = self.last_publish.elapsed().as_secs_f64() >= s.publish_every_s
+            && updates > self.updates_at_publish;
         let due_metrics = self.timing.start.elapsed().as_secs_f64() >= s.metrics_every_s;
         let due_checkpoint = self.last_checkpoint.elapsed().as_secs_f64() >= s.checkpoint_every_s;
         if due_updates || due_time {
@@ -324,7 +357,11 @@ impl Learner {
 
     fn publish_weights(&mut self) -> Result<()> {
         for (ti, w) in self.core.weights().iter().enumerate() {
-            self.rt.block_on(atoc_proto::put_and_store(&self.links.weights_pub[ti], &self.links.weights_latest[ti], w))?;
+            self.rt.block_on(atoc_proto::put_and_store(
+                &self.links.weights_pub[ti],
+                &self.links.weights_latest[ti],
+                w,
+            ))?;
         }
         self.last_publish = Instant::now();
         self.updates_at_publish = self.core.counters().updates;
@@ -333,7 +370,13 @@ impl Learner {
 
     fn status(&self) -> LearnerStatus {
         let mut rejected = self.links.exp.rejected();
-        for (k, v) in self.links.dq.rejected().into_iter().chain(self.links.actor_status.rejected()) {
+        for (k, v) in self
+            .links
+            .dq
+            .rejected()
+            .into_iter()
+            .chain(self.links.actor_status.rejected())
+        {
             *rejected.entry(k).or_default() += v;
         }
         let mut st = self.core.status(rejected);
@@ -346,7 +389,8 @@ impl Learner {
     fn publish_status(&mut self) -> Result<()> {
         let st = self.status();
         atoc_proto::store_latest(&self.links.status_latest, &st)?;
-        self.rt.block_on(atoc_proto::put_message(&self.links.status_pub, &st))?;
+        self.rt
+            .block_on(atoc_proto::put_message(&self.links.status_pub, &st))?;
         self.last_status = Instant::now();
         Ok(())
     }
@@ -381,7 +425,11 @@ impl Learner {
 
     fn checkpoint(&mut self) -> Result<PathBuf> {
         let state = self.core.checkpoint_state(self.cfg.config_json.clone());
-        let path = checkpoint::write(&self.cfg.run_dir.join("checkpoints"), &state, self.core.finite_trainers())?;
+        let path = checkpoint::write(
+            &self.cfg.run_dir.join("checkpoints"),
+            &state,
+            self.core.finite_trainers(),
+        )?;
         self.last_checkpoint = Instant::now();
         Ok(path)
     }
@@ -390,7 +438,11 @@ impl Learner {
 /// Share of the busy (non-idle) loop time spent outside updates: decode, replay, publishing.
 fn overhead_share(secs: f64, update: Duration, idle: Duration) -> f64 {
     let busy = secs - idle.as_secs_f64();
-    if busy <= 0.0 { 0.0 } else { ((busy - update.as_secs_f64()) / busy).clamp(0.0, 1.0) }
+    if busy <= 0.0 {
+        0.0
+    } else {
+        ((busy - update.as_secs_f64()) / busy).clamp(0.0, 1.0)
+    }
 }
 
 impl Drop for Learner {

@@ -61,7 +61,15 @@ pub struct SettingsError {
 }
 
 fn positive(field: &'static str, v: f64, allowed: &'static str) -> Result<(), SettingsError> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(SettingsError { field, value: v.to_string(), allowed }) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(SettingsError {
+            field,
+            value: v.to_string(),
+            allowed,
+        })
+    }
 }
 
 impl LearnerSettings {
@@ -72,13 +80,25 @@ impl LearnerSettings {
         positive("lr_attention", h.lr_attention, "must be finite and > 0")?;
         positive("adam_epsilon", h.adam_epsilon, "must be finite and > 0")?;
         if !(0.0..=1.0).contains(&h.gamma) {
-            return Err(SettingsError { field: "gamma", value: h.gamma.to_string(), allowed: "must be in [0, 1]" });
+            return Err(SettingsError {
+                field: "gamma",
+                value: h.gamma.to_string(),
+                allowed: "must be in [0, 1]",
+            });
         }
         if !(h.tau > 0.0 && h.tau <= 1.0) {
-            return Err(SettingsError { field: "tau", value: h.tau.to_string(), allowed: "must be in (0, 1]" });
+            return Err(SettingsError {
+                field: "tau",
+                value: h.tau.to_string(),
+                allowed: "must be in (0, 1]",
+            });
         }
         if !(1..=1 << 20).contains(&self.batch_rows) {
-            return Err(SettingsError { field: "batch_rows", value: self.batch_rows.to_string(), allowed: "must be in 1..=1048576" });
+            return Err(SettingsError {
+                field: "batch_rows",
+                value: self.batch_rows.to_string(),
+                allowed: "must be in 1..=1048576",
+            });
         }
         if !(1..=10_000_000).contains(&self.replay_capacity) {
             return Err(SettingsError {
@@ -87,15 +107,39 @@ impl LearnerSettings {
                 allowed: "must be in 1..=10000000 joint steps",
             });
         }
-        positive("updates_per_step", self.updates_per_step, "must be finite and > 0")?;
-        positive("publish_every_s", self.publish_every_s, "must be finite and > 0")?;
-        positive("checkpoint_every_s", self.checkpoint_every_s, "must be finite and > 0")?;
-        positive("metrics_every_s", self.metrics_every_s, "must be finite and > 0")?;
+        positive(
+            "updates_per_step",
+            self.updates_per_step,
+            "must be finite and > 0",
+        )?;
+        positive(
+            "publish_every_s",
+            self.publish_every_s,
+            "must be finite and > 0",
+        )?;
+        positive(
+            "checkpoint_every_s",
+            self.checkpoint_every_s,
+            "must be finite and > 0",
+        )?;
+        positive(
+            "metrics_every_s",
+            self.metrics_every_s,
+            "must be finite and > 0",
+        )?;
         if self.publish_every_updates == 0 {
-            return Err(SettingsError { field: "publish_every_updates", value: "0".into(), allowed: "must be >= 1" });
+            return Err(SettingsError {
+                field: "publish_every_updates",
+                value: "0".into(),
+                allowed: "must be >= 1",
+            });
         }
         if !(self.max_minutes.is_finite() && self.max_minutes >= 0.0) {
-            return Err(SettingsError { field: "max_minutes", value: self.max_minutes.to_string(), allowed: "must be >= 0 (0 = unlimited)" });
+            return Err(SettingsError {
+                field: "max_minutes",
+                value: self.max_minutes.to_string(),
+                allowed: "must be >= 0 (0 = unlimited)",
+            });
         }
         Ok(())
     }
@@ -110,7 +154,10 @@ mod tests {
         let s = LearnerSettings::default();
         s.validate().unwrap();
         assert_eq!((s.batch_rows, s.warmup_episodes), (2560, 30));
-        assert_eq!((s.hyper.gamma, s.hyper.tau, s.hyper.lr_actor), (0.96, 0.001, 1e-3));
+        assert_eq!(
+            (s.hyper.gamma, s.hyper.tau, s.hyper.lr_actor),
+            (0.96, 0.001, 1e-3)
+        );
     }
 
     #[test]
@@ -120,7 +167,10 @@ mod tests {
         let e = s.validate().unwrap_err();
         assert_eq!(e.field, "gamma");
         assert!(e.to_string().contains("[0, 1]"));
-        let s = LearnerSettings { replay_capacity: 0, ..Default::default() };
+        let s = LearnerSettings {
+            replay_capacity: 0,
+            ..Default::default()
+        };
         assert_eq!(s.validate().unwrap_err().field, "replay_capacity");
     }
 }

@@ -41,9 +41,15 @@ impl ModuleMapper for Blend<'_> {
 /// Moves `target` a step `tau` towards `online`. Panics if a target parameter has no online twin:
 /// that would mean the target was not made from this online module, a programming error.
 pub fn soft_update<M: Module, O: Module>(target: M, online: &O, tau: f64) -> M {
-    let mut flat = Flatten { params: HashMap::new() };
+    let mut flat = Flatten {
+        params: HashMap::new(),
+    };
     online.visit(&mut flat);
-    let mut blend = Blend { online: &flat.params, tau, missing: 0 };
+    let mut blend = Blend {
+        online: &flat.params,
+        tau,
+        missing: 0,
+    };
     let out = target.map(&mut blend);
     assert_eq!(blend.missing, 0, "target parameters without an online twin");
     out

@@ -8,7 +8,8 @@ use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use atoc_model::{
-    ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, NeighbourInput, Neighbourhood, ParamInit, TeamNets, tensor2,
+    ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, NeighbourInput,
+    Neighbourhood, ParamInit, TeamNets, tensor2,
 };
 
 use crate::batch::{NeighbourBanks, PhaseBatches, SubBatch};
@@ -31,7 +32,10 @@ impl AttentionLabels {
     pub fn labels(self, delta_q: &[f32]) -> Vec<f32> {
         match self {
             AttentionLabels::MinMax => min_max(delta_q),
-            AttentionLabels::Sign => delta_q.iter().map(|&d| if d > 0.0 { 1.0 } else { 0.0 }).collect(),
+            AttentionLabels::Sign => delta_q
+                .iter()
+                .map(|&d| if d > 0.0 { 1.0 } else { 0.0 })
+                .collect(),
         }
     }
 }
@@ -124,7 +128,14 @@ pub struct TeamTrainer {
 impl TeamTrainer {
     /// Fresh networks on `dev` (the learner trains on `dev.autodiff()`), equal to
     /// `TeamNets::new(&cfg, seed, dev)`: the same draws in the same order.
-    pub fn new(team: &str, method: Method, cfg: ModelConfig, hyper: Hyper, seed: u64, dev: &Device) -> Self {
+    pub fn new(
+        team: &str,
+        method: Method,
+        cfg: ModelConfig,
+        hyper: Hyper,
+        seed: u64,
+        dev: &Device,
+    ) -> Self {
         let ad = dev.clone().autodiff();
         let mut init = ParamInit::new(seed);
         let actor = ActorNet::init(&cfg, &mut init, &ad);
@@ -191,7 +202,11 @@ impl TeamTrainer {
         let banks = batch.neighbours.as_ref();
         let acted = side_by_side(&parts, |p| self.act_phase(p, banks.is_some()));
         let global = banks.map(|b| self.global_actions(b, &parts, &acted));
-        parts.into_iter().zip(acted).map(|(p, a)| self.phase(p, a, banks, global.as_ref())).collect()
+        parts
+            .into_iter()
+            .zip(acted)
+            .map(|(p, a)| self.phase(p, a, banks, global.as_ref()))
+            .collect()
     }
 
     /// What the target actor does at `o'` (and, for the neighbours critic, the online actor at
@@ -199,23 +214,51 @@ impl TeamTrainer {
     fn act_phase(&self, (sb, plan): &(&SubBatch, CommPlan), with_current: bool) -> Acted {
         let next = tensor2(&sb.next_obs, sb.rows, self.cfg.obs_dim, &self.dev);
         let a_next = self.target_actor.act(next.clone(), plan);
-        let a_now = with_current.then(|| self.actor.valid().act(tensor2(&sb.obs, sb.rows, self.cfg.obs_dim, &self.dev), plan));
-        Acted { next, a_next, a_now }
-    }
-
-    /// Both phases' actions put back in bank order, so each row can read its neighbours'.
-    fn global_actions(&self, banks: &NeighbourBanks, parts: &[(&SubBatch, CommPlan)], acted: &[Acted]) -> GlobalActions {
-        let order: Vec<&[usize]> = parts.iter().map(|(sb, _)| sb.global_row.as_slice()).collect();
-        let perm = atoc_model::to_global_order(&order, &self.dev);
-        debug_assert_eq!(order.iter().map(|o| o.len()).sum::<usize>(), banks.rows);
-        let gather = |f: &dyn Fn(&Acted) -> Tensor<2>| Tensor::cat(acted.iter().map(f).collect(), 0).select(0, perm.clone());
-        GlobalActions {
-            next: gather(&|a| a.a_next.clone()),
-            now: gather(&|a| a.a_now.clone().expect("current actions for the neighbours critic")),
+        let a_now = with_current.then(|| {
+            self.actor
+                .valid()
+                .act(tensor2(&sb.obs, sb.rows, self.cfg.obs_dim, &self.dev), plan)
+        });
+        Acted {
+            next,
+            a_next,
+            a_now,
         }
     }
 
-    fn phase(&self, (sb, plan): (&SubBatch, CommPlan), acted: Acted, banks: Option<&NeighbourBanks>, global: Option<&GlobalActions>) -> Phase {
+    /// Both phases' actions put back in bank order, so each row can read its neighbours'.
+    fn global_actions(
+        &self,
+        banks: &NeighbourBanks,
+        parts: &[(&SubBatch, CommPlan)],
+        acted: &[Acted],
+    ) -> GlobalActions {
+        let order: Vec<&[usize]> = parts
+            .iter()
+            .map(|(sb, _)| sb.global_row.as_slice())
+            .collect();
+        let perm = atoc_model::to_global_order(&order, &self.dev);
+        debug_assert_eq!(order.iter().map(|o| o.len()).sum::<usize>(), banks.rows);
+        let gather = |f: &dyn Fn(&Acted) -> Tensor<2>| {
+            Tensor::cat(acted.iter().map(f).collect(), 0).select(0, perm.clone())
+        };
+        GlobalActions {
+            next: gather(&|a| a.a_next.clone()),
+            now: gather(&|a| {
+                a.a_now
+                    .clone()
+                    .expect("current actions for the neighbours critic")
+            }),
+        }
+    }
+
+    fn phase(
+        &self,
+        (sb, plan): (&SubBatch, CommPlan),
+        acted: Acted,
+        banks: Option<&NeighbourBanks>,
+        global: Option<&GlobalActions>,
+    ) -> Phase {
         let (o, d) = (self.cfg.obs_dim, self.cfg.act_dim);
         // The neighbours' observations and actions each use of the critic sees: stored actions
         // for the TD step, the target actor's at o' for the target, the current policy's (held
@@ -224,7 +267,10 @@ impl TeamTrainer {
             let hood = Neighbourhood::new(b.slots, b.rows, sb.nb_index.clone());
             let bank = |v: &[f32], dev: &Device| tensor2(v, b.rows, o, dev);
             let next = hood.input(bank(&b.next_obs, &self.dev), g.next.clone());
-            let critic = hood.input(bank(&b.obs, &self.ad), tensor2(&b.actions, b.rows, d, &self.ad));
+            let critic = hood.input(
+                bank(&b.obs, &self.ad),
+                tensor2(&b.actions, b.rows, d, &self.ad),
+            );
             let actor = hood.input(bank(&b.obs, &self.ad), g.now.clone().autodiff());
             (next, critic, actor)
         });
@@ -263,7 +309,12 @@ impl TeamTrainer {
         if k == 0 || thoughts.len() != k * self.cfg.thought_dim {
             return None;
         }
-        let before = atoc_model::to_vec(self.attention.valid().probs(tensor2(thoughts, k, self.cfg.thought_dim, &self.dev)));
+        let before = atoc_model::to_vec(self.attention.valid().probs(tensor2(
+            thoughts,
+            k,
+            self.cfg.thought_dim,
+            &self.dev,
+        )));
         let positive: Vec<bool> = delta_q.iter().map(|&d| d > 0.0).collect();
         let labels = self.hyper.attention_labels.labels(delta_q);
         let h = tensor2(thoughts, k, self.cfg.thought_dim, &self.ad);
@@ -273,7 +324,9 @@ impl TeamTrainer {
             let loss = self.attention.bce_loss(h.clone(), y.clone());
             first_loss.get_or_insert(loss.clone().into_scalar::<f32>() as f64);
             let grads = GradientsParams::from_grads(loss.backward(), &self.attention);
-            self.attention = self.opt_attention.step(self.hyper.lr_attention, self.attention.clone(), grads);
+            self.attention =
+                self.opt_attention
+                    .step(self.hyper.lr_attention, self.attention.clone(), grads);
         }
         let (mean, std) = mean_std(delta_q);
         Some(AttentionStats {
@@ -288,7 +341,11 @@ impl TeamTrainer {
 
     /// The online networks as one plain (non-autodiff) module, what actors run.
     pub fn online(&self) -> TeamNets {
-        TeamNets { actor: self.actor.valid(), critic: self.critic.valid(), attention: self.attention.valid() }
+        TeamNets {
+            actor: self.actor.valid(),
+            critic: self.critic.valid(),
+            attention: self.attention.valid(),
+        }
     }
 
     /// Online weights as named tensors for publishing and safetensors files.
@@ -342,7 +399,14 @@ impl PhaseSteps<'_> {
     /// critic(k+1) does not read the actor. Side by side, each fills the other's single-threaded
     /// stretches (element-wise ops, autodiff bookkeeping) with matmul work.
     fn for_each_phase(&mut self, phases: &[Phase]) -> Vec<(f64, f64, f64)> {
-        let Self { critic, opt_critic, lr_critic, actor, opt_actor, lr_actor } = self;
+        let Self {
+            critic,
+            opt_critic,
+            lr_critic,
+            actor,
+            opt_actor,
+            lr_actor,
+        } = self;
         let (lr_c, lr_a) = (*lr_critic, *lr_actor);
         let mut out = Vec::with_capacity(phases.len());
         // The phase whose actor step is due, the critic its critic step left, and that step's result.
@@ -362,7 +426,11 @@ impl PhaseSteps<'_> {
             due = Some((p, critic.clone(), critic_result));
         }
         if let Some((last, critic_after_last, (c, q))) = due {
-            out.push((c, q, actor_step(actor, opt_actor, lr_a, &critic_after_last, last)));
+            out.push((
+                c,
+                q,
+                actor_step(actor, opt_actor, lr_a, &critic_after_last, last),
+            ));
         }
         out
     }
@@ -394,9 +462,20 @@ fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, p: &Phas
 /// μ_I of every group member; returns the loss. The critic enters as a frozen copy: its weight
 /// gradients would be thrown away, and skipping them saves about a tenth of an update's
 /// multiply-adds.
-fn actor_step(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, critic: &Critic, p: &Phase) -> f64 {
+fn actor_step(
+    actor: &mut ActorNet,
+    opt: &mut ModuleOptimizer,
+    lr: f64,
+    critic: &Critic,
+    p: &Phase,
+) -> f64 {
     let a = actor.act(p.obs.clone(), &p.plan);
-    let loss = critic.clone().no_grad().q_with(p.obs.clone(), a, p.nb_actor.clone()).mean().neg();
+    let loss = critic
+        .clone()
+        .no_grad()
+        .q_with(p.obs.clone(), a, p.nb_actor.clone())
+        .mean()
+        .neg();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
     let grads = GradientsParams::from_grads(loss.backward(), &*actor);
     *actor = opt.step(lr, actor.clone(), grads);
@@ -432,7 +511,12 @@ pub fn auc(scores: &[f32], positive: &[bool]) -> Option<f64> {
     if n_pos == 0.0 || n_neg == 0.0 {
         return None;
     }
-    let pos_ranks: f64 = rank.iter().zip(positive).filter(|&(_, &p)| p).map(|(r, _)| r).sum();
+    let pos_ranks: f64 = rank
+        .iter()
+        .zip(positive)
+        .filter(|&(_, &p)| p)
+        .map(|(r, _)| r)
+        .sum();
     Some((pos_ranks - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg))
 }
 
@@ -457,7 +541,12 @@ mod tests {
     const OBS: usize = 3;
 
     fn step(seed: f32) -> JointStep {
-        let v = |n: usize, k: f32| (0..n).map(|i| ((i as f32 + 1.0) * k + seed).sin()).collect::<Vec<f32>>().into();
+        let v = |n: usize, k: f32| {
+            (0..n)
+                .map(|i| ((i as f32 + 1.0) * k + seed).sin())
+                .collect::<Vec<f32>>()
+                .into()
+        };
         JointStep {
             obs: v(N * OBS, 0.7),
             actions: v(N * 2, 1.3),
@@ -482,13 +571,23 @@ mod tests {
             critic_neighbours: 2,
             ..ModelConfig::new(OBS, 2)
         };
-        TeamTrainer::new("agents", Method::Atoc, cfg, Hyper::default(), 3, &atoc_model::cpu_device())
+        TeamTrainer::new(
+            "agents",
+            Method::Atoc,
+            cfg,
+            Hyper::default(),
+            3,
+            &atoc_model::cpu_device(),
+        )
     }
 
     /// TD targets of the solo phase (agents 2, 3) and the comm phase (agents 0, 1).
     fn targets(t: &TeamTrainer, s: &JointStep) -> Vec<f32> {
         let b = split(&[s], Method::Atoc, N, OBS, 2, t.cfg.critic_slots());
-        t.phases(&b).iter().flat_map(|p| atoc_model::to_vec(p.y.clone().inner())).collect()
+        t.phases(&b)
+            .iter()
+            .flat_map(|p| atoc_model::to_vec(p.y.clone().inner()))
+            .collect()
     }
 
     #[test]
@@ -499,16 +598,27 @@ mod tests {
             let base = targets(&t, &s);
             // Agent 3's next observation: agent 2 (solo row 0) and agent 1 (comm row 1) see it.
             let mut moved = s.clone();
-            moved.next_obs = s.next_obs.iter().enumerate().map(|(i, v)| if i / OBS == 3 { v + 0.5 } else { *v }).collect();
+            moved.next_obs = s
+                .next_obs
+                .iter()
+                .enumerate()
+                .map(|(i, v)| if i / OBS == 3 { v + 0.5 } else { *v })
+                .collect();
             let y = targets(&t, &moved);
             let changed = |i: usize| (y[i] - base[i]).abs() > 1e-7;
             // Rows: solo [agent 2, agent 3], comm [agent 0, agent 1].
             match kind {
                 CriticKind::Neighbours => {
-                    assert!(changed(0) && changed(3), "agents 2 and 1 see agent 3: {base:?} -> {y:?}");
+                    assert!(
+                        changed(0) && changed(3),
+                        "agents 2 and 1 see agent 3: {base:?} -> {y:?}"
+                    );
                     assert!(!changed(2), "agent 0 does not see agent 3");
                 }
-                CriticKind::Local => assert!(!changed(0) && !changed(2) && !changed(3), "{base:?} -> {y:?}"),
+                CriticKind::Local => assert!(
+                    !changed(0) && !changed(2) && !changed(3),
+                    "{base:?} -> {y:?}"
+                ),
             }
             // The stored actions never enter the target: at o' the neighbours act by μ'.
             let mut acted = s.clone();
@@ -530,22 +640,42 @@ mod tests {
         }
         assert_eq!(last.phases, 2);
         assert!(last.critic_loss.is_finite() && last.actor_loss.is_finite());
-        assert!(last.critic_loss < first.critic_loss, "critic loss {} -> {}", first.critic_loss, last.critic_loss);
+        assert!(
+            last.critic_loss < first.critic_loss,
+            "critic loss {} -> {}",
+            first.critic_loss,
+            last.critic_loss
+        );
     }
 
     #[test]
     fn auc_ranks_and_ties() {
-        assert_eq!(auc(&[0.1, 0.2, 0.8, 0.9], &[false, false, true, true]), Some(1.0));
-        assert_eq!(auc(&[0.9, 0.8, 0.2, 0.1], &[false, false, true, true]), Some(0.0));
+        assert_eq!(
+            auc(&[0.1, 0.2, 0.8, 0.9], &[false, false, true, true]),
+            Some(1.0)
+        );
+        assert_eq!(
+            auc(&[0.9, 0.8, 0.2, 0.1], &[false, false, true, true]),
+            Some(0.0)
+        );
         assert_eq!(auc(&[0.5, 0.5], &[false, true]), Some(0.5));
-        assert_eq!(auc(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true]), Some(0.75));
+        assert_eq!(
+            auc(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true]),
+            Some(0.75)
+        );
         assert_eq!(auc(&[0.1, 0.2], &[true, true]), None);
     }
 
     #[test]
     fn sign_labels_are_one_where_communication_helped() {
-        assert_eq!(AttentionLabels::Sign.labels(&[-0.2, 0.0, 0.3]), vec![0.0, 0.0, 1.0]);
-        assert_eq!(AttentionLabels::MinMax.labels(&[-0.2, 0.0, 0.3]), min_max(&[-0.2, 0.0, 0.3]));
+        assert_eq!(
+            AttentionLabels::Sign.labels(&[-0.2, 0.0, 0.3]),
+            vec![0.0, 0.0, 1.0]
+        );
+        assert_eq!(
+            AttentionLabels::MinMax.labels(&[-0.2, 0.0, 0.3]),
+            min_max(&[-0.2, 0.0, 0.3])
+        );
     }
 
     #[test]

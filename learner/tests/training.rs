@@ -31,7 +31,12 @@ fn small_cfg() -> ModelConfig {
 fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
     (0..n)
         .map(|_| {
-            let mut v = |k: usize| (0..k).map(|_| rng.random_range(-1.0..1.0)).collect::<Vec<f32>>().into_boxed_slice();
+            let mut v = |k: usize| {
+                (0..k)
+                    .map(|_| rng.random_range(-1.0..1.0))
+                    .collect::<Vec<f32>>()
+                    .into_boxed_slice()
+            };
             let obs = v(N * OBS);
             // Reward depends on the observation, so the critic has something to fit.
             let rewards: Box<[f32]> = (0..N).map(|i| obs[i * OBS]).collect();
@@ -41,9 +46,21 @@ fn steps(rng: &mut StdRng, n: usize) -> Vec<JointStep> {
                 rewards,
                 next_obs: v(N * OBS),
                 terminal: false,
-                groups: vec![Group { initiator: 0, members: vec![0, 1, 2] }, Group { initiator: 3, members: vec![3, 2, 4] }],
+                groups: vec![
+                    Group {
+                        initiator: 0,
+                        members: vec![0, 1, 2],
+                    },
+                    Group {
+                        initiator: 3,
+                        members: vec![3, 2, 4],
+                    },
+                ],
                 // Two slots: the next two agents round the ring; the last agent sees one.
-                neighbours: (0..N).flat_map(|i| [(i + 1) % N, if i + 1 == N { N } else { (i + 2) % N }]).map(|j| j as u32).collect(),
+                neighbours: (0..N)
+                    .flat_map(|i| [(i + 1) % N, if i + 1 == N { N } else { (i + 2) % N }])
+                    .map(|j| j as u32)
+                    .collect(),
             }
         })
         .collect()
@@ -55,7 +72,13 @@ fn trainer_with(method: Method, hyper: Hyper) -> TeamTrainer {
 }
 
 fn trainer(method: Method) -> TeamTrainer {
-    trainer_with(method, Hyper { tau: 0.05, ..Hyper::default() })
+    trainer_with(
+        method,
+        Hyper {
+            tau: 0.05,
+            ..Hyper::default()
+        },
+    )
 }
 
 #[test]
@@ -87,14 +110,37 @@ fn repeated_updates_fit_the_critic_for_every_method() {
 /// random size) where it is 1, ΔQ < 0 where it is 0; the other units are noise.
 fn feature_batch(rng: &mut StdRng, k: usize) -> (Vec<f32>, Vec<f32>) {
     let helped: Vec<bool> = (0..k).map(|_| rng.random::<bool>()).collect();
-    let thoughts = (0..k * 8).map(|i| if i % 8 == 0 { f32::from(u8::from(helped[i / 8])) } else { rng.random_range(0.0..0.5) }).collect();
-    let dq = helped.iter().map(|&h| if h { rng.random_range(0.1..3.0) } else { rng.random_range(-3.0..-0.1) }).collect();
+    let thoughts = (0..k * 8)
+        .map(|i| {
+            if i % 8 == 0 {
+                f32::from(u8::from(helped[i / 8]))
+            } else {
+                rng.random_range(0.0..0.5)
+            }
+        })
+        .collect();
+    let dq = helped
+        .iter()
+        .map(|&h| {
+            if h {
+                rng.random_range(0.1..3.0)
+            } else {
+                rng.random_range(-3.0..-0.1)
+            }
+        })
+        .collect();
     (thoughts, dq)
 }
 
 #[test]
 fn sign_labels_teach_the_attention_to_separate_helped_from_not() {
-    let mut t = trainer_with(Method::Atoc, Hyper { lr_attention: 1e-2, ..Hyper::default() });
+    let mut t = trainer_with(
+        Method::Atoc,
+        Hyper {
+            lr_attention: 1e-2,
+            ..Hyper::default()
+        },
+    );
     let mut rng = StdRng::seed_from_u64(2);
     let (th, dq) = feature_batch(&mut rng, 32);
     let first = t.train_attention(&th, &dq).unwrap();
@@ -107,22 +153,49 @@ fn sign_labels_teach_the_attention_to_separate_helped_from_not() {
     // A fresh episode: its AUC is measured before the unit trains on it.
     let (th, dq) = feature_batch(&mut rng, 64);
     let after = t.train_attention(&th, &dq).unwrap();
-    assert!(after.auc_before.unwrap() > 0.9, "AUC {:?} (first batch {:?})", after.auc_before, first.auc_before);
-    assert!(after.loss < first.loss * 0.5, "BCE {} -> {}", first.loss, after.loss);
+    assert!(
+        after.auc_before.unwrap() > 0.9,
+        "AUC {:?} (first batch {:?})",
+        after.auc_before,
+        first.auc_before
+    );
+    assert!(
+        after.loss < first.loss * 0.5,
+        "BCE {} -> {}",
+        first.loss,
+        after.loss
+    );
     // 0.5 is the break-even point: helped thoughts above it, the others below.
-    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(&th, 64, 8, &atoc_model::cpu_device())));
+    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(
+        &th,
+        64,
+        8,
+        &atoc_model::cpu_device(),
+    )));
     let wrong = (0..64).filter(|&i| (p[i] >= 0.5) != (dq[i] > 0.0)).count();
     assert!(wrong <= 3, "{wrong} of 64 on the wrong side of 0.5");
-    assert!(t.train_attention(&th[..8], &dq).is_none(), "mismatched sizes are refused");
+    assert!(
+        t.train_attention(&th[..8], &dq).is_none(),
+        "mismatched sizes are refused"
+    );
 }
 
 #[test]
 fn minmax_labels_keep_the_papers_relative_targets() {
     // Communication helped every initiator, some more than others: the paper's per-episode
     // min-max labels still call the least-helped one 0, so p falls below 0.5 for it.
-    let mut t = trainer_with(Method::Atoc, Hyper { lr_attention: 1e-2, attention_labels: AttentionLabels::MinMax, ..Hyper::default() });
+    let mut t = trainer_with(
+        Method::Atoc,
+        Hyper {
+            lr_attention: 1e-2,
+            attention_labels: AttentionLabels::MinMax,
+            ..Hyper::default()
+        },
+    );
     let k = 32;
-    let thoughts: Vec<f32> = (0..k * 8).map(|i| if i % 8 == 0 { (i / 8 % 2) as f32 } else { 0.05 }).collect();
+    let thoughts: Vec<f32> = (0..k * 8)
+        .map(|i| if i % 8 == 0 { (i / 8 % 2) as f32 } else { 0.05 })
+        .collect();
     let dq: Vec<f32> = (0..k).map(|i| if i % 2 == 1 { 3.0 } else { 1.0 }).collect();
     let first = t.train_attention(&thoughts, &dq).unwrap();
     assert_eq!(first.dq_positive, 1.0);
@@ -131,9 +204,24 @@ fn minmax_labels_keep_the_papers_relative_targets() {
     for _ in 0..300 {
         last = t.train_attention(&thoughts, &dq).unwrap();
     }
-    assert!(last.loss < first.loss * 0.5, "BCE {} -> {}", first.loss, last.loss);
-    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(&thoughts, k, 8, &atoc_model::cpu_device())));
-    assert!(p[1] > 0.8 && p[0] < 0.2, "p(helped more) {} p(helped less) {}", p[1], p[0]);
+    assert!(
+        last.loss < first.loss * 0.5,
+        "BCE {} -> {}",
+        first.loss,
+        last.loss
+    );
+    let p = atoc_model::to_vec(t.online().attention.probs(atoc_model::tensor2(
+        &thoughts,
+        k,
+        8,
+        &atoc_model::cpu_device(),
+    )));
+    assert!(
+        p[1] > 0.8 && p[0] < 0.2,
+        "p(helped more) {} p(helped less) {}",
+        p[1],
+        p[0]
+    );
 }
 
 #[test]
@@ -164,7 +252,11 @@ fn a_checkpoint_restores_networks_targets_and_optimisers_exactly() {
     b[0].update(&batch); // diverge first, so a load that does nothing would show
     let got = checkpoint::load(&checkpoint::latest(dir.path()).unwrap(), &mut b).unwrap();
     assert_eq!(got, state);
-    assert_eq!(a.export(), b[0].export(), "online weights restored bit-exactly");
+    assert_eq!(
+        a.export(),
+        b[0].export(),
+        "online weights restored bit-exactly"
+    );
     // Same optimiser state and targets: the next update is identical too.
     let (sa, sb) = (a.update(&batch), b[0].update(&batch));
     assert_eq!(sa.critic_loss, sb.critic_loss);
@@ -202,7 +294,10 @@ fn checkpoints_are_pruned_and_a_corrupt_one_is_a_clear_error() {
     let msg = format!("{err:#}");
     assert!(msg.contains("corrupt") && msg.contains("critic"), "{msg}");
     std::fs::write(newest.join("state.json"), b"{").unwrap();
-    let msg = format!("{:#}", checkpoint::load(&newest, &mut [trainer(Method::Ddpg)]).unwrap_err());
+    let msg = format!(
+        "{:#}",
+        checkpoint::load(&newest, &mut [trainer(Method::Ddpg)]).unwrap_err()
+    );
     assert!(msg.contains("state.json"), "{msg}");
 }
 
@@ -225,11 +320,19 @@ fn resume_falls_back_past_truncated_checkpoints_and_refuses_another_run() {
     let cfg = serde_json::json!({"scenario": {"n_agents": 6}, "net": {"thought_dim": 8}});
     let t = trainer(Method::Atoc);
     for u in 1..=3 {
-        checkpoint::write(dir.path(), &state_at(u, "atoc", cfg.clone()), std::slice::from_ref(&t)).unwrap();
+        checkpoint::write(
+            dir.path(),
+            &state_at(u, "atoc", cfg.clone()),
+            std::slice::from_ref(&t),
+        )
+        .unwrap();
     }
     let all = checkpoint::list(dir.path());
     std::fs::write(all[2].join("agents.actor.bpk"), b"").unwrap(); // emptied on disk
-    let f = std::fs::OpenOptions::new().write(true).open(all[1].join("agents.critic.bpk")).unwrap();
+    let f = std::fs::OpenOptions::new()
+        .write(true)
+        .open(all[1].join("agents.critic.bpk"))
+        .unwrap();
     f.set_len(10).unwrap(); // truncated
     let mut into = [trainer(Method::Atoc)];
     let (used, state) = checkpoint::resume(dir.path(), &mut into, "atoc", &cfg).unwrap();
@@ -238,9 +341,18 @@ fn resume_falls_back_past_truncated_checkpoints_and_refuses_another_run() {
     assert_eq!(into[0].export(), t.export());
 
     let other = serde_json::json!({"scenario": {"n_agents": 100}, "net": {"thought_dim": 8}});
-    let msg = format!("{:#}", checkpoint::resume(dir.path(), &mut into, "atoc", &other).unwrap_err());
-    assert!(msg.contains("\"n_agents\":6") && msg.contains("\"n_agents\":100"), "names both: {msg}");
-    let msg = format!("{:#}", checkpoint::resume(dir.path(), &mut into, "ddpg", &cfg).unwrap_err());
+    let msg = format!(
+        "{:#}",
+        checkpoint::resume(dir.path(), &mut into, "atoc", &other).unwrap_err()
+    );
+    assert!(
+        msg.contains("\"n_agents\":6") && msg.contains("\"n_agents\":100"),
+        "names both: {msg}"
+    );
+    let msg = format!(
+        "{:#}",
+        checkpoint::resume(dir.path(), &mut into, "ddpg", &cfg).unwrap_err()
+    );
     assert!(msg.contains("method atoc") && msg.contains("ddpg"), "{msg}");
 }
 
@@ -253,6 +365,13 @@ fn rewriting_a_checkpoint_of_the_same_update_count_keeps_one_in_place() {
     let again = checkpoint::write(dir.path(), &s, std::slice::from_ref(&t)).unwrap();
     assert_eq!(first, again);
     assert_eq!(checkpoint::list(dir.path()), vec![again]);
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().starts_with('.')).collect();
-    assert!(leftovers.is_empty(), "no temp or set-aside directory is left behind");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with('.'))
+        .collect();
+    assert!(
+        leftovers.is_empty(),
+        "no temp or set-aside directory is left behind"
+    );
 }

@@ -148,7 +148,8 @@ impl ModelConfig {
 
 /// Which algorithm a team's networks implement. All share actor and critic; they differ in how
 /// the integrated thought `h̃` is made. "ATOC w/o comm" is `Atoc` run with `CommPlan::none()`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Method {
     Atoc,
     Ddpg,
