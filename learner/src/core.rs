@@ -729,30 +729,17 @@ mod tests {
     #[test]
     fn extreme_finite_values_are_refused_before_they_reach_training() {
         let mut c = core(1);
-        let mut b = batch("a0", 0, 2, true);
-        b.steps[1].obs.data[3] = 3.4e38;
-        assert_eq!(
-            c.ingest_experience(&exp_key("a0"), &b)
-                .unwrap_err()
-                .reason(),
-            "extreme_value"
-        );
-        let mut b = batch("a0", 0, 2, true);
-        b.steps[0].actions.data[0] = 1.5;
-        assert_eq!(
-            c.ingest_experience(&exp_key("a0"), &b)
-                .unwrap_err()
-                .reason(),
-            "extreme_value"
-        );
-        let mut b = batch("a0", 0, 2, true);
-        b.steps[0].rewards.data[2] = -1e9;
-        assert_eq!(
-            c.ingest_experience(&exp_key("a0"), &b)
-                .unwrap_err()
-                .reason(),
-            "extreme_value"
-        );
+        let poisons: [fn(&mut ExperienceBatch); 3] = [
+            |b| b.steps[1].obs.data[3] = 3.4e38,
+            |b| b.steps[0].actions.data[0] = 1.5,
+            |b| b.steps[0].rewards.data[2] = -1e9,
+        ];
+        for poison in poisons {
+            let mut b = batch("a0", 0, 2, true);
+            poison(&mut b);
+            let r = c.ingest_experience(&exp_key("a0"), &b).unwrap_err();
+            assert_eq!(r.reason(), "extreme_value", "{r}");
+        }
         c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 2, true))
             .unwrap();
         let mut dq = delta_q("a0", 4);
