@@ -205,17 +205,17 @@ impl Rollout {
     fn plan(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) -> CommPlan {
         let e = self.n_envs();
         let segments = || (0..e).map(|i| i * n..(i + 1) * n).collect::<Vec<_>>();
-        match (self.method, self.comm) {
-            (Method::Ddpg, _) | (_, false) => CommPlan::none(),
-            (Method::CommNet, _) => CommPlan::commnet(segments()),
-            (Method::BiCNet, _) => CommPlan::bicnet(segments(), e * n),
-            (Method::Atoc, true) => {
-                if (0..e).any(|env| self.t[env].is_multiple_of(self.settings.comm_period)) {
-                    self.regroup(team, h, n, mode);
-                }
-                CommPlan::groups(&self.stacked_groups(team, n), e * n)
-            }
+        if !self.comm {
+            return CommPlan::none();
         }
+        let mut groups = Vec::new();
+        if self.method.uses_attention() {
+            if (0..e).any(|env| self.t[env].is_multiple_of(self.settings.comm_period)) {
+                self.regroup(team, h, n, mode);
+            }
+            groups = self.stacked_groups(team, n);
+        }
+        CommPlan::for_method(self.method, &groups, segments(), e * n)
     }
 
     fn regroup(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) {

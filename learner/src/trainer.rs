@@ -293,12 +293,7 @@ impl TeamTrainer {
     }
 
     fn comm_plan(&self, sb: &SubBatch) -> CommPlan {
-        match self.method {
-            Method::Atoc => CommPlan::groups(&sb.groups, sb.rows),
-            Method::CommNet => CommPlan::commnet(sb.segments.clone()),
-            Method::BiCNet => CommPlan::bicnet(sb.segments.clone(), sb.rows),
-            Method::Ddpg => CommPlan::none(),
-        }
+        CommPlan::for_method(self.method, &sb.groups, sb.segments.clone(), sb.rows)
     }
 
     /// Attention steps on an episode's initiator thoughts and raw ΔQ: labels by

@@ -7,6 +7,7 @@ use std::sync::Mutex;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 
 use crate::channel::WaveTensors;
+use crate::config::Method;
 use crate::device::index_tensor;
 use crate::grouping::Group;
 
@@ -51,6 +52,23 @@ pub enum CommPlan {
 impl CommPlan {
     pub fn none() -> Self {
         CommPlan::None
+    }
+
+    /// The plan `method` runs over `n_rows` rows: ATOC its `groups`, CommNet and BiCNet each of
+    /// their whole `segments` (one per env or joint step), DDPG none. The one place where a method
+    /// chooses its communication structure; actor and learner both ask here.
+    pub fn for_method(
+        method: Method,
+        groups: &[Group],
+        segments: Vec<Range<usize>>,
+        n_rows: usize,
+    ) -> Self {
+        match method {
+            Method::Atoc => CommPlan::groups(groups, n_rows),
+            Method::CommNet => CommPlan::commnet(segments),
+            Method::BiCNet => CommPlan::bicnet(segments, n_rows),
+            Method::Ddpg => CommPlan::none(),
+        }
     }
 
     /// The ATOC plan for `groups` over `n_rows` rows.
