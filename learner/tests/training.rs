@@ -267,18 +267,8 @@ fn a_checkpoint_restores_networks_targets_and_optimisers_exactly() {
 fn checkpoints_are_pruned_and_a_corrupt_one_is_a_clear_error() {
     let t = trainer(Method::Ddpg);
     let dir = tempfile::tempdir().unwrap();
-    let mut state = CheckpointState {
-        updates: 0,
-        version: 0,
-        env_steps: 0,
-        episodes: 0,
-        warmup_end: None,
-        method: "ddpg".into(),
-        teams: vec!["agents".into()],
-        config: serde_json::Value::Null,
-    };
     for u in 1..=5 {
-        state.updates = u;
+        let state = state_at(u, "ddpg", serde_json::Value::Null);
         checkpoint::write(dir.path(), &state, std::slice::from_ref(&t)).unwrap();
     }
     let all = checkpoint::list(dir.path());
