@@ -61,20 +61,7 @@ impl Channel {
             if let Some((h_prev, _)) = &state {
                 z = z + h_prev.clone().matmul(w_hh.clone());
             }
-            // Each non-linearity only on its own gates: they are the channel's main cost after
-            // the matmuls.
-            let o = sigmoid(z.clone().narrow(2, 3 * h, h));
-            let cand = tanh(z.clone().narrow(2, 2 * h, h));
-            let c = match state {
-                Some((_, c_prev)) => {
-                    let i_f = sigmoid(z.narrow(2, 0, 2 * h));
-                    let (i, f) = (i_f.clone().narrow(2, 0, h), i_f.narrow(2, h, h));
-                    f * c_prev + i * cand
-                }
-                // Zero initial state: the forget term vanishes, so f is never needed.
-                None => sigmoid(z.narrow(2, 0, h)) * cand,
-            };
-            let h_t = o * tanh(c.clone());
+            let (h_t, c) = cell(z, state.map(|(_, c)| c), h);
             outputs.push(h_t.clone());
             state = Some((h_t, c));
         }
@@ -105,31 +92,28 @@ impl Channel {
     }
 }
 
-/// Beyond this magnitude σ is within 1e-19 of 0 or 1 (and its slope smaller still), so clamping
-/// there changes nothing measurable, while it keeps `exp` finite: no `inf · 0` can turn a
-/// gradient into NaN.
-const GATE_CLAMP: f64 = 44.0;
-
-/// Below this many elements burn's own activations are faster: their per-element cost loses to
-/// the per-op overhead of the five ops the composed form takes.
-const COMPOSED_MIN_ELEMENTS: usize = 4096;
-
-/// `σ(x) = 1 / (1 + e^{-x})`. burn-flex evaluates `sigmoid` and `tanh` with scalar libm calls
-/// (≈ 8 and ≈ 20 ns per element on the development machine, and again in the backward pass);
-/// on the learner's batches `exp` plus vectorised arithmetic is 2–5× faster.
-fn sigmoid<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if x.shape().num_elements() < COMPOSED_MIN_ELEMENTS {
-        return activation::sigmoid(x);
+/// One LSTM step's `(h, c)` from the gate pre-activations `z` (`[2, G, 4H]`, gates i, f, g, o)
+/// and the previous cell state (`None`: the zero state). On flex one fused kernel per half
+/// (crate::lstm_cell); elsewhere burn ops.
+fn cell(z: Tensor<3>, c_prev: Option<Tensor<3>>, h: usize) -> (Tensor<3>, Tensor<3>) {
+    let [dirs, groups, _] = z.dims();
+    let c_zero = || Tensor::zeros([dirs, groups, h], &z.device());
+    let c_in = c_prev.clone().unwrap_or_else(c_zero);
+    if let Some(hc) = crate::lstm_cell::step(z.clone(), c_in) {
+        return hc;
     }
-    (x.neg().clamp(-GATE_CLAMP, GATE_CLAMP).exp() + 1.0).recip()
-}
-
-/// `tanh(x) = 2σ(2x) − 1`, for the same reason as [`sigmoid`].
-fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    if x.shape().num_elements() < COMPOSED_MIN_ELEMENTS {
-        return activation::tanh(x);
-    }
-    sigmoid(x.mul_scalar(2.0)).mul_scalar(2.0) - 1.0
+    let o = activation::sigmoid(z.clone().narrow(2, 3 * h, h));
+    let cand = activation::tanh(z.clone().narrow(2, 2 * h, h));
+    let c = match c_prev {
+        Some(c_prev) => {
+            let i_f = activation::sigmoid(z.narrow(2, 0, 2 * h));
+            let (i, f) = (i_f.clone().narrow(2, 0, h), i_f.narrow(2, h, h));
+            f * c_prev + i * cand
+        }
+        // Zero initial state: the forget term vanishes, so f is never needed.
+        None => activation::sigmoid(z.narrow(2, 0, h)) * cand,
+    };
+    (o * activation::tanh(c.clone()), c)
 }
 
 /// Index tensors of one wave, built once per plan and device.

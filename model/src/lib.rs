@@ -8,6 +8,7 @@ pub mod delta_q;
 pub mod device;
 pub mod grouping;
 pub mod init;
+mod lstm_cell;
 pub mod neighbours;
 pub mod nets;
 pub mod plan;
