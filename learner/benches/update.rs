@@ -6,6 +6,10 @@
 //! navigation run's: 52 joint steps of 50 agents, initiators drawn with p = 0.45 (where the
 //! attention unit sits early in training), each taking its 3 nearest agents, so groups overlap
 //! and the channel runs several waves.
+//!
+//! `learner/update_n50_neighbours`: that minibatch with the neighbours critic
+//! (`net.critic = "neighbours"`): each agent's critic also sees its 3 nearest agents'
+//! observations and actions, the same 3 that form its field.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::rngs::StdRng;
@@ -14,7 +18,7 @@ use rand::{Rng, SeedableRng};
 use atoc_learner::batch::split;
 use atoc_learner::replay::JointStep;
 use atoc_learner::{Hyper, TeamTrainer};
-use atoc_model::{CommPlan, Group, Method, ModelConfig, form_groups};
+use atoc_model::{CommPlan, CriticKind, Group, Method, ModelConfig, form_groups};
 
 const AGENTS: usize = 64;
 const STEPS: usize = 40; // 40 joint steps x 64 agents = 2560 rows
@@ -50,7 +54,8 @@ fn joint_steps(rng: &mut StdRng) -> Vec<JointStep> {
 }
 
 /// Groups as an actor forms them: agents uniform in the arena, field = the 3 nearest others.
-fn overlapping_groups(rng: &mut StdRng, n: usize, p: f32) -> Vec<Group> {
+/// Also returns those fields as the neighbours critic's slots, `[n * 3]`.
+fn overlapping_groups(rng: &mut StdRng, n: usize, p: f32) -> (Vec<Group>, Box<[u32]>) {
     let pos: Vec<(f32, f32)> = (0..n)
         .map(|_| (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
         .collect();
@@ -67,13 +72,15 @@ fn overlapping_groups(rng: &mut StdRng, n: usize, p: f32) -> Vec<Group> {
         .collect();
     let probs = vec![p; n];
     let initiators: Vec<bool> = (0..n).map(|_| rng.random::<f32>() < p).collect();
-    form_groups(&probs, &initiators, &fields, 3)
+    let slots = fields.iter().flatten().map(|&(j, _)| j as u32).collect();
+    (form_groups(&probs, &initiators, &fields, 3), slots)
 }
 
+/// 52 joint steps of 50 agents, with the neighbour slots filled.
 fn n50_steps(rng: &mut StdRng) -> Vec<JointStep> {
     (0..52)
         .map(|_| {
-            let groups = overlapping_groups(rng, 50, 0.45);
+            let (groups, neighbours) = overlapping_groups(rng, 50, 0.45);
             let mut v = |k: usize| {
                 (0..k)
                     .map(|_| rng.random_range(-1.0..1.0))
@@ -87,10 +94,15 @@ fn n50_steps(rng: &mut StdRng) -> Vec<JointStep> {
                 next_obs: v(50 * OBS),
                 terminal: false,
                 groups,
-                neighbours: Box::new([]),
+                neighbours,
             }
         })
         .collect()
+}
+
+fn trainer(cfg: ModelConfig) -> TeamTrainer {
+    let dev = atoc_model::cpu_device();
+    TeamTrainer::new("agents", Method::Atoc, cfg, Hyper::default(), 1, &dev)
 }
 
 fn bench(c: &mut Criterion) {
@@ -100,21 +112,20 @@ fn bench(c: &mut Criterion) {
     let steps = joint_steps(&mut rng);
     let refs: Vec<&JointStep> = steps.iter().collect();
     let batch = split(&refs, Method::Atoc, AGENTS, OBS, 2, 0);
-    let dev = atoc_model::cpu_device();
-    let mut t = TeamTrainer::new(
-        "agents",
-        Method::Atoc,
-        ModelConfig::new(OBS, 2),
-        Hyper::default(),
-        1,
-        &dev,
-    );
+    let mut t = trainer(ModelConfig::new(OBS, 2));
     let mut g = c.benchmark_group("learner");
     g.sample_size(20)
         .measurement_time(std::time::Duration::from_secs(15));
     g.bench_function("update_2560", |b| b.iter(|| t.update(&batch)));
 
-    let steps = n50_steps(&mut rng);
+    let with_slots = n50_steps(&mut rng);
+    let steps: Vec<JointStep> = with_slots
+        .iter()
+        .map(|s| JointStep {
+            neighbours: Box::new([]),
+            ..s.clone()
+        })
+        .collect();
     let refs: Vec<&JointStep> = steps.iter().collect();
     let batch = split(&refs, Method::Atoc, 50, OBS, 2, 0);
     if let CommPlan::Groups(plan) = CommPlan::groups(&batch.comm.groups, batch.comm.rows) {
@@ -128,6 +139,16 @@ fn bench(c: &mut Criterion) {
         );
     }
     g.bench_function("update_n50_overlapping", |b| b.iter(|| t.update(&batch)));
+
+    let cfg = ModelConfig {
+        critic: CriticKind::Neighbours,
+        ..ModelConfig::new(OBS, 2)
+    };
+    let slots = cfg.critic_slots();
+    let mut t = trainer(cfg);
+    let refs: Vec<&JointStep> = with_slots.iter().collect();
+    let batch = split(&refs, Method::Atoc, 50, OBS, 2, slots);
+    g.bench_function("update_n50_neighbours", |b| b.iter(|| t.update(&batch)));
     g.finish();
 }
 
