@@ -23,6 +23,25 @@ pub const PACE_TEAM: usize = 0;
 /// Episode returns averaged in the status.
 const RECENT_RETURNS: usize = 10;
 
+/// Largest weight magnitude an actor takes (docs/protocol.md, "Value bounds"). Adam moves a
+/// weight by about the learning rate per update, so trained networks stay orders of magnitude
+/// below this; a set beyond it was not made by training (a hostile or broken publisher) and
+/// would drive the policy to saturated or non-finite actions.
+pub const WEIGHT_BOUND: f32 = 1e6;
+
+/// Refuses weights with a value outside `±WEIGHT_BOUND`, naming the tensor and the value.
+pub fn check_weight_bounds(w: &Weights) -> Result<(), String> {
+    for t in &w.tensors {
+        if let Some(v) = t.data.iter().find(|v| !v.is_finite() || v.abs() > WEIGHT_BOUND) {
+            return Err(format!(
+                "weights v{}: {} holds {v}, outside ±{WEIGHT_BOUND}",
+                w.version, t.name
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A message for the service to put, on the given team's key.
 #[derive(Debug, Clone)]
 pub enum Outgoing {
@@ -136,6 +155,7 @@ impl ActorCore {
         if w.version == p.version {
             return Ok(());
         }
+        check_weight_bounds(&w)?;
         let tensors: Vec<atoc_model::NamedTensor> = w
             .tensors
             .into_iter()
@@ -294,5 +314,29 @@ fn to_wire(s: TeamEnvStep, rollout: &Rollout, team: usize) -> Step {
             })
             .collect(),
         neighbours: s.neighbours,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn weights(values: Vec<f32>) -> Weights {
+        let n = values.len() as u32;
+        let t = atoc_proto::NamedTensor {
+            name: "actor.l0.weight".into(),
+            shape: vec![n],
+            data: values,
+        };
+        Weights::new(7, "atoc", "agents", vec![t])
+    }
+
+    #[test]
+    fn weights_beyond_the_bound_are_refused_with_the_tensor_and_value_named() {
+        assert!(check_weight_bounds(&weights(vec![0.5, -WEIGHT_BOUND, WEIGHT_BOUND])).is_ok());
+        for bad in [3.4e38, -2e6, f32::INFINITY, f32::NAN] {
+            let e = check_weight_bounds(&weights(vec![0.1, bad])).unwrap_err();
+            assert!(e.contains("actor.l0.weight") && e.contains("v7"), "{e}");
+        }
     }
 }

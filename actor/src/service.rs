@@ -45,9 +45,9 @@ const STATUS_EVERY: Duration = Duration::from_secs(1);
 
 struct Links {
     session: Session,
-    exp: Vec<Publisher<'static>>,
-    dq: Vec<Publisher<'static>>,
-    status: Publisher<'static>,
+    exp: Vec<Arc<Publisher<'static>>>,
+    dq: Vec<Arc<Publisher<'static>>>,
+    status: Arc<Publisher<'static>>,
     weights: MessageQueue<Weights>,
     learner: MessageQueue<LearnerStatus>,
     _alive: LivelinessToken,
@@ -62,13 +62,14 @@ impl Links {
         let mut exp = Vec::new();
         let mut dq = Vec::new();
         for t in teams {
-            exp.push(
-                atoc_proto::reliable_publisher(&session, &keys::experience(run, t, id)).await?,
-            );
-            dq.push(atoc_proto::reliable_publisher(&session, &keys::dq(run, t, id)).await?);
+            let e = atoc_proto::reliable_publisher(&session, &keys::experience(run, t, id)).await?;
+            exp.push(Arc::new(e));
+            let d = atoc_proto::reliable_publisher(&session, &keys::dq(run, t, id)).await?;
+            dq.push(Arc::new(d));
         }
         // Reliable: the status carries the finished episodes' reports, which the learner logs.
-        let status = atoc_proto::reliable_publisher(&session, &keys::actor_status(run, id)).await?;
+        let status =
+            Arc::new(atoc_proto::reliable_publisher(&session, &keys::actor_status(run, id)).await?);
         // Drop-oldest queues: only the newest weights and status matter, and a blocking queue here
         // could close a cycle (actor blocked putting experience, learner blocked putting weights).
         let weights = MessageQueue::subscribe_latest(&session, &keys::weights_all(run), 4).await?;
@@ -94,17 +95,20 @@ struct Actor {
     links: Links,
     core: ActorCore,
     last_status: Instant,
+    /// Seen between steps and also while a put is blocked (a congested or cut link).
+    stop: Arc<AtomicBool>,
 }
 
 /// Runs an actor until `stop` is set.
 pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
     cfg.settings.validate()?;
     atoc_proto::validate_name("actor", &cfg.id)?;
-    let mut a = Actor::new(cfg)?;
+    let mut a = Actor::new(cfg, stop.clone())?;
     a.fetch_initial_weights();
     while !stop.load(Ordering::Relaxed) {
         a.turn()?;
     }
+    // Sent if the link takes them within `atoc_proto::STOP_GRACE`; a cut link is not waited for.
     let last = a.core.flush_all(Instant::now());
     a.send(last)?;
     a.publish_status()?;
@@ -112,7 +116,7 @@ pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
 }
 
 impl Actor {
-    fn new(cfg: ActorConfig) -> Result<Self> {
+    fn new(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<Self> {
         let core = ActorCore::new(&cfg)?;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
@@ -125,6 +129,7 @@ impl Actor {
             links,
             core,
             last_status: Instant::now() - STATUS_EVERY,
+            stop,
         })
     }
 
@@ -173,23 +178,26 @@ impl Actor {
     }
 
     fn send(&mut self, sends: Vec<Outgoing>) -> Result<()> {
+        let stop = &self.stop;
         for m in sends {
-            let _bytes = match m {
-                Outgoing::Experience { team, batch } => self
-                    .rt
-                    .block_on(atoc_proto::put_message(&self.links.exp[team], &batch))?,
-                Outgoing::DeltaQ { team, batch } => self
-                    .rt
-                    .block_on(atoc_proto::put_message(&self.links.dq[team], &batch))?,
+            let sent = match m {
+                Outgoing::Experience { team, batch } => {
+                    atoc_proto::put_unless_stopped(&self.links.exp[team], None, &batch, stop)?
+                }
+                Outgoing::DeltaQ { team, batch } => {
+                    atoc_proto::put_unless_stopped(&self.links.dq[team], None, &batch, stop)?
+                }
             };
+            if sent.is_none() {
+                break;
+            }
         }
         Ok(())
     }
 
     fn publish_status(&mut self) -> Result<()> {
         let st = self.core.status();
-        self.rt
-            .block_on(atoc_proto::put_message(&self.links.status, &st))?;
+        atoc_proto::put_unless_stopped(&self.links.status, None, &st, &self.stop)?;
         self.last_status = Instant::now();
         Ok(())
     }

@@ -6,6 +6,7 @@ mod net;
 mod plot;
 mod render;
 mod signals;
+mod supervise;
 mod train;
 
 use std::path::PathBuf;

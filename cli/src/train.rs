@@ -1,6 +1,8 @@
 //! `atoc train`: the learner and N actors as child processes of this one, connected over Zenoh on
 //! loopback in peer mode, with a progress bar fed by the learner's and actors' status messages.
 //! Ctrl-C (or the budget) stops the learner first, so it writes its checkpoint, then the actors.
+//! An actor that dies is restarted with back-off (supervise.rs); the learner dying ends the run,
+//! since it holds the replay and the networks (restart it with `atoc train --resume`).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -19,6 +21,7 @@ use nix::sys::signal::Signal;
 use nix::unistd::Pid;
 
 use crate::signals;
+use crate::supervise::{Event, RestartPolicy, Supervised};
 
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
@@ -36,11 +39,21 @@ pub struct TrainArgs {
     /// Log progress lines instead of drawing a progress bar.
     #[arg(long)]
     pub no_progress: bool,
+    /// Seconds before an actor that died is started again; doubles with each death that follows
+    /// a short run.
+    #[arg(long, default_value_t = 1.0)]
+    pub restart_backoff: f64,
+    /// Longest wait, in seconds, before restarting an actor.
+    #[arg(long, default_value_t = 30.0)]
+    pub restart_backoff_max: f64,
+    /// Seconds an actor must run for its next death to wait `--restart-backoff` again.
+    #[arg(long, default_value_t = 60.0)]
+    pub restart_reset_after: f64,
 }
 
 struct Children {
     learner: Child,
-    actors: Vec<(String, Child)>,
+    actors: Vec<Supervised>,
 }
 
 pub fn run(a: TrainArgs) -> Result<()> {
@@ -55,6 +68,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let cfg_path = dir.join("config.toml");
     std::fs::write(&cfg_path, cfg.to_toml()?)
         .with_context(|| format!("writing {}", cfg_path.display()))?;
+    let policy = RestartPolicy::new(
+        a.restart_backoff,
+        a.restart_backoff_max,
+        a.restart_reset_after,
+    )?;
     let port = if a.port == 0 { free_port()? } else { a.port };
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let stop = signals::stop_flag()?;
@@ -68,7 +86,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         dir.display(),
         dir.display()
     );
-    let outcome = monitor(&cfg, &endpoint, &mut kids, &stop, a.no_progress);
+    let outcome = monitor(&cfg, &endpoint, &mut kids, &policy, &stop, a.no_progress);
     shutdown(&mut kids);
     let code = outcome?;
     match atoc_learner::checkpoint::latest(&dir.join("checkpoints")) {
@@ -146,17 +164,21 @@ fn spawn_all(
             "--actor-seed".into(),
             (seed.wrapping_mul(1000) + 1 + k as u64).to_string(),
         ];
-        let child = spawn(&exe, &args, &dir.join(format!("logs/{id}.log")))?;
-        kids.actors.push((id, child));
+        let log = dir.join(format!("logs/{id}.log"));
+        // A fresh run starts a fresh log; restarts within it append.
+        File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+        kids.actors.push(Supervised::start(id, &exe, args, log)?);
     }
     Ok(kids)
 }
 
-/// Shows progress until the learner exits; forwards a stop request to it. Returns its exit code.
+/// Shows progress and restarts dead actors until the learner exits; forwards a stop request to
+/// it. Returns its exit code.
 fn monitor(
     cfg: &crate::config::RunConfig,
     endpoint: &str,
     kids: &mut Children,
+    policy: &RestartPolicy,
     stop: &std::sync::atomic::AtomicBool,
     quiet: bool,
 ) -> Result<Option<i32>> {
@@ -192,15 +214,9 @@ fn monitor(
         if let Some(status) = kids.learner.try_wait()? {
             break status.code();
         }
-        for (id, child) in kids.actors.iter_mut() {
-            if let Some(st) = child.try_wait()? {
-                bar.println(format!(
-                    "{id} exited with {st}; training goes on with the others"
-                ));
-            }
+        if !forwarded {
+            supervise(&mut kids.actors, policy, &bar, quiet)?;
         }
-        kids.actors
-            .retain_mut(|(_, c)| c.try_wait().ok().flatten().is_none());
         if let Some(s) = lq.drain(64).pop() {
             learner = Some(s.msg);
         }
@@ -221,6 +237,36 @@ fn monitor(
     bar.finish();
     rt.block_on(async { session.close().await }).ok();
     Ok(code)
+}
+
+/// Restarts the actors that died (not while stopping: then every exit is expected).
+fn supervise(
+    actors: &mut [Supervised],
+    policy: &RestartPolicy,
+    bar: &ProgressBar,
+    quiet: bool,
+) -> Result<()> {
+    for a in actors.iter_mut() {
+        let line = match a.poll(policy)? {
+            None => continue,
+            Some(Event::Exited { status, ran, delay }) => format!(
+                "{} exited with {status} after {:.1} s; restarting it in {:.1} s",
+                a.id,
+                ran.as_secs_f64(),
+                delay.as_secs_f64()
+            ),
+            Some(Event::Restarted { restarts, pid }) => {
+                format!("{} restarted (restart {restarts}, pid {pid})", a.id)
+            }
+        };
+        // A hidden bar prints nothing: with --no-progress the line goes to stderr itself.
+        if quiet {
+            eprintln!("{line}");
+        } else {
+            bar.println(line);
+        }
+    }
+    Ok(())
 }
 
 fn progress_bar(cfg: &crate::config::RunConfig, quiet: bool) -> ProgressBar {
@@ -300,11 +346,15 @@ fn shutdown(kids: &mut Children) {
         signal(&kids.learner, Signal::SIGINT);
         wait_or_kill(&mut kids.learner, Duration::from_secs(60));
     }
-    for (_, c) in kids.actors.iter() {
-        signal(c, Signal::SIGTERM);
+    for a in kids.actors.iter_mut() {
+        if let Some(c) = a.child() {
+            signal(c, Signal::SIGTERM);
+        }
     }
-    for (_, c) in kids.actors.iter_mut() {
-        wait_or_kill(c, Duration::from_secs(10));
+    for a in kids.actors.iter_mut() {
+        if let Some(c) = a.child() {
+            wait_or_kill(c, Duration::from_secs(10));
+        }
     }
 }
 

@@ -62,7 +62,7 @@ struct Links {
     exp: MessageQueue<ExperienceBatch>,
     dq: MessageQueue<DeltaQBatch>,
     actor_status: MessageQueue<ActorStatus>,
-    weights_pub: Vec<Publisher<'static>>,
+    weights_pub: Vec<Arc<Publisher<'static>>>,
     weights_latest: Vec<LatestBytes>,
     status_pub: Publisher<'static>,
     status_latest: LatestBytes,
@@ -84,7 +84,9 @@ impl Links {
         let mut queryables = Vec::new();
         for t in &cfg.teams {
             let key = keys::weights(run, &t.name);
-            weights_pub.push(atoc_proto::reliable_publisher(&session, &key).await?);
+            weights_pub.push(Arc::new(
+                atoc_proto::reliable_publisher(&session, &key).await?,
+            ));
             let latest = LatestBytes::default();
             queryables.push(atoc_proto::serve_latest(&session, &key, latest.clone()).await?);
             weights_latest.push(latest);
@@ -144,6 +146,8 @@ struct Learner {
     last_status: Instant,
     last_checkpoint: Instant,
     episodes_seen: BTreeMap<String, u64>,
+    /// Seen between loop turns and also while a weights put is blocked.
+    stop: Arc<AtomicBool>,
 }
 
 /// Runs the learner until `stop` is set or its budget is spent; always leaves a checkpoint.
@@ -154,7 +158,7 @@ pub fn run(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<LearnerSummary> 
             .validate()
             .with_context(|| format!("team {}", t.name))?;
     }
-    let mut l = Learner::new(cfg)?;
+    let mut l = Learner::new(cfg, stop.clone())?;
     let reason = l.run_loop(&stop)?;
     let checkpoint = l.checkpoint()?;
     l.publish_status()?;
@@ -170,7 +174,7 @@ pub fn run(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<LearnerSummary> 
 }
 
 impl Learner {
-    fn new(cfg: LearnerConfig) -> Result<Self> {
+    fn new(cfg: LearnerConfig, stop: Arc<AtomicBool>) -> Result<Self> {
         std::fs::create_dir_all(&cfg.run_dir)
             .with_context(|| format!("creating run dir {}", cfg.run_dir.display()))?;
         let rt = tokio::runtime::Builder::new_multi_thread()
@@ -211,6 +215,7 @@ impl Learner {
             last_status: now,
             last_checkpoint: now,
             episodes_seen: BTreeMap::new(),
+            stop,
         })
     }
 
@@ -357,11 +362,12 @@ impl Learner {
 
     fn publish_weights(&mut self) -> Result<()> {
         for (ti, w) in self.core.weights().iter().enumerate() {
-            self.rt.block_on(atoc_proto::put_and_store(
-                &self.links.weights_pub[ti],
-                &self.links.weights_latest[ti],
-                w,
-            ))?;
+            let latest = Some(&self.links.weights_latest[ti]);
+            let pubr = &self.links.weights_pub[ti];
+            if atoc_proto::put_unless_stopped(pubr, latest, w, &self.stop)?.is_none() {
+                // Stopping: the loop sees the flag next and checkpoints.
+                return Ok(());
+            }
         }
         self.last_publish = Instant::now();
         self.updates_at_publish = self.core.counters().updates;

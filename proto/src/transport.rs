@@ -8,7 +8,7 @@
 //! `CongestionControl::Drop` so they never stall a rollout.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
@@ -99,6 +99,68 @@ pub async fn put_and_store<M: Message>(
         ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
     })?;
     Ok(len)
+}
+
+/// How long a put may still take once a stop was asked for: ample for one that is merely slow,
+/// short enough that a stop request is honoured while the link is congested or cut.
+pub const STOP_GRACE: Duration = Duration::from_secs(2);
+
+/// Validates, encodes and puts `m` (and makes it what `latest` serves, when given), unless a stop
+/// is asked for while the put is blocked. Returns the payload size, or `None` when the put was
+/// abandoned: it still waits in its thread, the caller goes on to stop.
+///
+/// Zenoh resolves a put synchronously, and with `CongestionControl::Block` it waits for queue
+/// space, for minutes on a congested link ([`crate::BLOCK_WAIT_BEFORE_CLOSE_US`]); so the put runs
+/// on a thread of its own while this one watches `stop`, giving it [`STOP_GRACE`] after a stop.
+pub fn put_unless_stopped<M: Message>(
+    publisher: &Arc<Publisher<'static>>,
+    latest: Option<&LatestBytes>,
+    m: &M,
+    stop: &AtomicBool,
+) -> Result<Option<usize>, ProtoError> {
+    let bytes = encode_checked(m)?;
+    let len = bytes.len();
+    if let Some(latest) = latest {
+        *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes.clone());
+    }
+    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+    let p = Arc::clone(publisher);
+    std::thread::Builder::new()
+        .name("put".into())
+        .spawn(move || {
+            // The receiver is gone only if the caller stopped waiting: nothing to report to.
+            let _ = tx.send(p.put(bytes).wait());
+        })
+        .map_err(|e| ProtoError::zenoh(format!("put {}: starting its thread", M::NAME), e))?;
+    let mut stop_seen: Option<Instant> = None;
+    loop {
+        match rx.recv_timeout(Duration::from_millis(20)) {
+            Ok(res) => {
+                res.map_err(|e| {
+                    ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
+                })?;
+                return Ok(Some(len));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(ProtoError::zenoh(
+                    format!("put {} on {}", M::NAME, publisher.key_expr()),
+                    "the put thread ended without a result",
+                ));
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+        }
+        if stop.load(Ordering::Relaxed) {
+            let since = *stop_seen.get_or_insert_with(Instant::now);
+            if since.elapsed() >= STOP_GRACE {
+                tracing::warn!(
+                    key = %publisher.key_expr(),
+                    "stopping while a put of {} is blocked: it is abandoned",
+                    M::NAME
+                );
+                return Ok(None);
+            }
+        }
+    }
 }
 
 /// Validates and encodes `m` into `latest` without publishing (e.g. the learner status).
