@@ -32,7 +32,11 @@ pub const WEIGHT_BOUND: f32 = 1e6;
 /// Refuses weights with a value outside `±WEIGHT_BOUND`, naming the tensor and the value.
 pub fn check_weight_bounds(w: &Weights) -> Result<(), String> {
     for t in &w.tensors {
-        if let Some(v) = t.data.iter().find(|v| !v.is_finite() || v.abs() > WEIGHT_BOUND) {
+        if let Some(v) = t
+            .data
+            .iter()
+            .find(|v| !v.is_finite() || v.abs() > WEIGHT_BOUND)
+        {
             return Err(format!(
                 "weights v{}: {} holds {v}, outside ±{WEIGHT_BOUND}",
                 w.version, t.name

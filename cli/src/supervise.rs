@@ -195,7 +195,9 @@ mod tests {
         assert!(e.contains("--restart-backoff = 0"), "{e}");
         let e = RestartPolicy::new(2.0, 1.0, 1.0).unwrap_err().to_string();
         assert!(e.contains("--restart-backoff-max = 1"), "{e}");
-        let e = RestartPolicy::new(1.0, 1.0, f64::NAN).unwrap_err().to_string();
+        let e = RestartPolicy::new(1.0, 1.0, f64::NAN)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("--restart-reset-after = NaN"), "{e}");
     }
 
@@ -210,13 +212,19 @@ mod tests {
         let mut exits = Vec::new();
         let t = Instant::now();
         while s.restarts < 2 {
-            assert!(t.elapsed() < Duration::from_secs(20), "no restart: {exits:?}");
+            assert!(
+                t.elapsed() < Duration::from_secs(20),
+                "no restart: {exits:?}"
+            );
             if let Some(Event::Exited { status, .. }) = s.poll(&p).unwrap() {
                 exits.push(status.code());
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        assert!(exits.len() >= 2 && exits.iter().all(|c| *c == Some(3)), "{exits:?}");
+        assert!(
+            exits.len() >= 2 && exits.iter().all(|c| *c == Some(3)),
+            "{exits:?}"
+        );
         // Appended, not truncated: every run's output is kept.
         while s.child().is_some_and(|c| c.try_wait().unwrap().is_none()) {
             std::thread::sleep(Duration::from_millis(5));

@@ -84,8 +84,11 @@ impl Links {
         let mut queryables = Vec::new();
         for t in &cfg.teams {
             let key = keys::weights(run, &t.name);
+            // Drop, not Block: weights are latest-wins state (actors keep only the newest and the
+            // next set follows within `publish_every_s`), and with Block one actor's cut or
+            // congested link stalled the whole learner in this put (tests/faults.rs, link cut).
             weights_pub.push(Arc::new(
-                atoc_proto::reliable_publisher(&session, &key).await?,
+                atoc_proto::status_publisher(&session, &key).await?,
             ));
             let latest = LatestBytes::default();
             queryables.push(atoc_proto::serve_latest(&session, &key, latest.clone()).await?);

@@ -22,10 +22,17 @@ pub fn serial() -> MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-/// Path of the `atoc` binary, built (once per test process) in this test's own profile and target dir.
+/// Path of the `atoc` binary, built (once per test process) in this test's own profile and target
+/// dir; or `$ATOC_BIN` when set (a binary `cargo build --workspace` made: building `-p atoc-cli`
+/// resolves other dependency features and recompiles burn and zenoh once per target dir).
 pub fn atoc_bin() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
+        if let Some(bin) = std::env::var_os("ATOC_BIN") {
+            let bin = PathBuf::from(bin);
+            assert!(bin.is_file(), "ATOC_BIN = {} is not a file", bin.display());
+            return bin;
+        }
         let exe = std::env::current_exe().expect("test exe path");
         let profile_dir = exe
             .parent()

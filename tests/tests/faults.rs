@@ -26,7 +26,9 @@ fn actor_pid(parent: u32, id: &str) -> Option<u32> {
         let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
         let args: Vec<&[u8]> = cmd.split(|&b| b == 0).collect();
         args.first().is_some_and(|a| a.ends_with(b"atoc"))
-            && args.windows(2).any(|w| w[0] == b"--id" && w[1] == id.as_bytes())
+            && args
+                .windows(2)
+                .any(|w| w[0] == b"--id" && w[1] == id.as_bytes())
     })
 }
 
@@ -95,6 +97,11 @@ fn atoc_train_restarts_an_actor_killed_ten_times_and_the_learner_never_stops() {
             },
         );
         let back = t.elapsed();
+        // What the killed actor had sent is in the learner's socket already: a second for the
+        // learner to take it in, then the count of the old instance is final.
+        std::thread::sleep(Duration::from_secs(1));
+        w.until(LONG, "a fresh status", &[&train], |_| true);
+        let b = batches(w.learner(), "actor-0").max(b);
         w.until(
             Duration::from_secs(90),
             &format!("round {round}: the new actor-0 to deliver and updates to advance"),
@@ -109,7 +116,10 @@ fn atoc_train_restarts_an_actor_killed_ten_times_and_the_learner_never_stops() {
             new.unwrap(),
             t.elapsed()
         );
-        assert!(train.child.try_wait().unwrap().is_none(), "atoc train exited");
+        assert!(
+            train.child.try_wait().unwrap().is_none(),
+            "atoc train exited"
+        );
         assert!(
             children(train.child.id()).contains(&learner_pid),
             "the learner {learner_pid} is no longer running"
@@ -139,8 +149,11 @@ fn is_learner(pid: u32) -> bool {
 fn checkpoints(run: &Run) -> Vec<(PathBuf, u64)> {
     let root = run.run_dir().join("checkpoints");
     let mut v: Vec<(PathBuf, u64)> = std::fs::read_dir(&root)
-        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).collect())
-        .unwrap_or_else(|_| Vec::new())
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path()))
+                .collect::<Vec<PathBuf>>()
+        })
+        .unwrap_or_default()
         .into_iter()
         .filter_map(|p: PathBuf| {
             let s: serde_json::Value =
@@ -171,15 +184,16 @@ fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
     let a0 = run.actor("a0");
     let a1 = run.actor("a1");
     let mut w = Watch::new(&run);
+    let mut resumed_at = 0;
     for round in 1..=3 {
         w.until(
             LONG,
-            &format!("round {round}: training on both actors, a checkpoint written"),
+            &format!("round {round}: 30 updates on both actors, a checkpoint of this learner"),
             &[&learner, &a0, &a1],
             |w| {
                 w.last_learner.as_ref().is_some_and(|l| {
-                    l.updates >= 30 && batches(l, "a0") >= 3 && batches(l, "a1") >= 3
-                }) && !checkpoints(&run).is_empty()
+                    l.updates >= resumed_at + 30 && batches(l, "a0") >= 3 && batches(l, "a1") >= 3
+                }) && checkpoints(&run).last().is_some_and(|c| c.1 > resumed_at)
             },
         );
         std::thread::sleep(random_moment(Duration::from_secs(3)));
@@ -205,6 +219,7 @@ fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
             |w| w.last_learner.is_some(),
         );
         let first = w.learner().clone();
+        resumed_at = first.updates;
         assert!(
             first.updates >= expect,
             "round {round}: resumed at {} updates, the checkpoint held {expect}",
@@ -219,7 +234,10 @@ fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
             "round {round}: killed at {} updates, resumed from {expect}: {lost} lost (bound {bound})",
             before.updates
         );
-        assert!(lost <= bound, "round {round}: {lost} updates lost, bound {bound}");
+        assert!(
+            lost <= bound,
+            "round {round}: {lost} updates lost, bound {bound}"
+        );
         if round > 1 {
             assert!(
                 read(&learner.log).contains("resuming from the older checkpoint"),
@@ -235,7 +253,9 @@ fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
             &[&learner, &a0, &a1],
             |w| {
                 let l = w.learner();
-                batches(l, "a0") >= b0 + 3 && batches(l, "a1") >= b1 + 3 && l.updates > first.updates
+                batches(l, "a0") >= b0 + 3
+                    && batches(l, "a1") >= b1 + 3
+                    && l.updates > first.updates
             },
         );
     }
@@ -274,7 +294,10 @@ fn a_router_restarted_mid_run_is_rejoined_by_both_sides_within_30_s() {
             l.updates >= before.updates + 10 && batches(l, "a0") > batches(&before, "a0") + 2
         },
     );
-    eprintln!("training advanced again {:?} after the router came back", t.elapsed());
+    eprintln!(
+        "training advanced again {:?} after the router came back",
+        t.elapsed()
+    );
 }
 
 /// A network namespace with a veth pair to the host, removed when dropped.
@@ -313,7 +336,16 @@ impl Netns {
         ip(&["netns", "add", &ns.name])?;
         let host_cidr = format!("{}/30", ns.host_ip);
         let steps: Vec<Vec<&str>> = vec![
-            vec!["link", "add", &ns.host_if, "type", "veth", "peer", "name", &peer_if],
+            vec![
+                "link",
+                "add",
+                &ns.host_if,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &peer_if,
+            ],
             vec!["link", "set", &peer_if, "netns", &ns.name],
             vec!["addr", "add", &host_cidr, "dev", &ns.host_if],
             vec!["link", "set", &ns.host_if, "up"],
@@ -355,9 +387,15 @@ fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
     let a0 = run.actor("a0");
     let c = run.config.to_str().unwrap().to_string();
     let mut cmd = Command::new("ip");
-    cmd.args(["netns", "exec", &ns.name])
-        .arg(atoc_bin())
-        .args(["actor", "--config", &c, "--id", "cut", "--connect", &run.endpoint]);
+    cmd.args(["netns", "exec", &ns.name]).arg(atoc_bin()).args([
+        "actor",
+        "--config",
+        &c,
+        "--id",
+        "cut",
+        "--connect",
+        &run.endpoint,
+    ]);
     let cut = Proc::spawn("cut", cmd, run.dir.path());
     let mut w = Watch::new(&run);
     let logs = [&learner, &a0, &cut];
@@ -369,9 +407,12 @@ fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
     ns.set_link(false);
     let t = Instant::now();
     let u = w.learner().updates;
-    w.until(Duration::from_secs(30), "training with a0 during the cut", &logs, |w| {
-        w.learner().updates > u + 10
-    });
+    w.until(
+        Duration::from_secs(30),
+        "training with a0 during the cut",
+        &logs,
+        |w| w.learner().updates > u + 10,
+    );
     std::thread::sleep(Duration::from_secs(10).saturating_sub(t.elapsed()));
     let during = batches(w.learner(), "cut");
     ns.set_link(true);
@@ -382,6 +423,9 @@ fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
         &logs,
         |w| batches(w.learner(), "cut") >= during + 3,
     );
-    eprintln!("the cut actor delivered again {:?} after the link came back", t.elapsed());
+    eprintln!(
+        "the cut actor delivered again {:?} after the link came back",
+        t.elapsed()
+    );
     drop(cut);
 }
