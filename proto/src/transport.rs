@@ -1,11 +1,11 @@
 //! Publishing, subscribing and querying messages over a Zenoh session.
 //!
-//! Experience and weights are never dropped on purpose: publishers use
+//! Experience and ΔQ are never dropped on purpose: publishers use
 //! `CongestionControl::Block` (a full transmit queue makes `put` wait), and a [`MessageQueue`]
 //! whose buffer is full makes the Zenoh receive callback wait, which stops reading the link,
 //! which fills the sender's queue, which blocks the sender. Back-pressure thus runs end to end
-//! instead of anything being discarded. Status messages are droppable and use
-//! `CongestionControl::Drop` so they never stall a rollout.
+//! instead of anything being discarded. Status messages and weights (latest-wins) use
+//! `CongestionControl::Drop` so they never stall a rollout or the learner.
 
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -28,7 +28,7 @@ use crate::keys;
 /// The latest encoded message a queryable answers with (`None`: nothing to serve yet).
 pub type LatestBytes = Arc<Mutex<Option<Vec<u8>>>>;
 
-/// A publisher for experience, ΔQ and weights: reliable, `CongestionControl::Block`.
+/// A publisher for experience and ΔQ: reliable, `CongestionControl::Block`.
 pub async fn reliable_publisher(
     session: &Session,
     key: &str,
@@ -36,7 +36,8 @@ pub async fn reliable_publisher(
     declare_publisher(session, key, CongestionControl::Block).await
 }
 
-/// A publisher for status reports: `CongestionControl::Drop`, never stalls the caller.
+/// A publisher for status reports and weights (latest-wins state): `CongestionControl::Drop`,
+/// never stalls the caller.
 pub async fn status_publisher(
     session: &Session,
     key: &str,
