@@ -145,7 +145,8 @@ fn is_learner(pid: u32) -> bool {
     cmd.split(|&b| b == 0).nth(1) == Some(b"learner")
 }
 
-/// Complete checkpoints, oldest first, with their update counts.
+/// Complete checkpoints, oldest first, with their update counts (not the learner's hidden
+/// `.ckpt-*.tmp-*` work directories: one killed mid-write may hold a whole `state.json`).
 fn checkpoints(run: &Run) -> Vec<(PathBuf, u64)> {
     let root = run.run_dir().join("checkpoints");
     let mut v: Vec<(PathBuf, u64)> = std::fs::read_dir(&root)
@@ -156,6 +157,9 @@ fn checkpoints(run: &Run) -> Vec<(PathBuf, u64)> {
         .unwrap_or_default()
         .into_iter()
         .filter_map(|p: PathBuf| {
+            if !p.file_name()?.to_str()?.starts_with("ckpt-") {
+                return None;
+            }
             let s: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(p.join("state.json")).ok()?).ok()?;
             Some((p, s["updates"].as_u64()?))
