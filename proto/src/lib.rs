@@ -23,9 +23,9 @@ pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
 pub use session::{BLOCK_WAIT_BEFORE_CLOSE_US, Mode, SessionOptions, open_session};
 pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
-    LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store,
-    put_message, put_message_to, put_unless_stopped, reliable_publisher, serve_latest,
-    status_publisher, store_latest, wait_for_subscribers,
+    LatestBytes, MessageQueue, Received, STOP_GRACE, alive_actors, declare_alive, fetch_latest,
+    put_and_store, put_message, put_message_to, put_unless_stopped, reliable_publisher,
+    serve_latest, status_publisher, store_latest, wait_for_subscribers,
 };
 pub use validate::{validate_label, validate_name};
 pub use weights::{NamedTensor, Weights};
