@@ -180,7 +180,6 @@ fn damage(dir: &Path, empty: bool) {
 }
 
 #[test]
-#[ignore = "under investigation: passed 3/3 rounds once; in its stricter form round 2 resumed but the learner log lacked the fallback warning"]
 fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
     let _g = serial();
     // checkpoint_every_s = 2 (small_config): a kill loses at most the updates of ~2 s.
