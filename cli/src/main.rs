@@ -89,6 +89,10 @@ struct RouterArgs {
     check: bool,
 }
 
+/// Zenoh logs its whole config, password included, at debug level under this target when a
+/// session opens; capped here whatever RUST_LOG asks, so a password never reaches a log.
+const NO_CONFIG_DUMP: &str = "zenoh::api::session=info";
+
 /// Where a single-machine learner listens unless told otherwise.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
 
@@ -96,7 +100,8 @@ fn main() {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,zenoh=warn".into()),
+                .unwrap_or_else(|_| "info,zenoh=warn".into())
+                .add_directive(NO_CONFIG_DUMP.parse().expect("a valid directive")),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -20,7 +20,10 @@ pub use codec::{Message, decode, decode_from, encode, encode_checked};
 pub use error::ProtoError;
 pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
 pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
-pub use session::{BLOCK_WAIT_BEFORE_CLOSE_US, Mode, SessionOptions, open_session};
+pub use secrecy::{ExposeSecret, SecretString};
+pub use session::{
+    BLOCK_WAIT_BEFORE_CLOSE_US, Mode, PEER_DEFAULT_LISTEN, SessionOptions, open_session,
+};
 pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
     LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store,

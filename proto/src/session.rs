@@ -3,6 +3,8 @@
 
 use std::path::PathBuf;
 
+use secrecy::{ExposeSecret, SecretString};
+
 use crate::error::ProtoError;
 
 /// Zenoh session role.
@@ -46,10 +48,12 @@ impl std::str::FromStr for Mode {
 /// How to open a session. Applied on top of `config_file` (or Zenoh's defaults): `mode` and
 /// `multicast_scouting` always, `listen`/`connect` when non-empty, credentials when set. Every
 /// session also lets a blocking put wait 5 minutes (Zenoh's default closes the link after 5 s).
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+/// `Debug` shows the password as `[REDACTED ...]`.
+#[derive(Debug, Clone, Default)]
 pub struct SessionOptions {
     pub mode: Mode,
-    /// Zenoh endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    /// Zenoh endpoints to listen on, e.g. `tcp/127.0.0.1:7447`. Empty in peer mode: loopback
+    /// only ([`PEER_DEFAULT_LISTEN`]) unless `config_file` names other endpoints.
     pub listen: Vec<String>,
     /// Zenoh endpoints to connect to (peers or routers).
     pub connect: Vec<String>,
@@ -60,8 +64,12 @@ pub struct SessionOptions {
     pub multicast_scouting: bool,
     /// User/password authentication (`auth_usrpwd`); both or neither.
     pub user: Option<String>,
-    pub password: Option<String>,
+    pub password: Option<SecretString>,
 }
+
+/// Where a peer listens when neither the options nor the config file say: loopback, a free port.
+/// Zenoh's own default, `tcp/[::]:0`, is every interface, and a peer authenticates nobody.
+pub const PEER_DEFAULT_LISTEN: &str = "tcp/127.0.0.1:0";
 
 impl SessionOptions {
     /// Peer that listens on `endpoint` (the learner on one machine).
@@ -134,6 +142,12 @@ impl SessionOptions {
         )?;
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
+        } else if self.mode == Mode::Peer && listens_by_zenoh_default(&config) {
+            insert(
+                &mut config,
+                "listen/endpoints",
+                &json_list(&[PEER_DEFAULT_LISTEN.to_string()]),
+            )?;
         }
         if !self.connect.is_empty() {
             insert(&mut config, "connect/endpoints", &json_list(&self.connect))?;
@@ -141,11 +155,7 @@ impl SessionOptions {
         match (&self.user, &self.password) {
             (Some(user), Some(password)) => {
                 insert(&mut config, "transport/auth/usrpwd/user", &json_str(user))?;
-                insert(
-                    &mut config,
-                    "transport/auth/usrpwd/password",
-                    &json_str(password),
-                )?;
+                insert_secret(&mut config, "transport/auth/usrpwd/password", password)?;
             }
             (None, None) => {}
             _ => {
@@ -175,6 +185,26 @@ pub async fn open_session(opts: &SessionOptions) -> Result<zenoh::Session, Proto
             e,
         )
     })
+}
+
+/// Whether the peer listen endpoints are still Zenoh's built-in ones (no file changed them).
+fn listens_by_zenoh_default(config: &zenoh::Config) -> bool {
+    let key = "listen/endpoints";
+    config.get_json(key).ok() == zenoh::Config::default().get_json(key).ok()
+}
+
+/// Like [`insert`], but an error names the setting only, never the value.
+fn insert_secret(
+    config: &mut zenoh::Config,
+    key: &str,
+    value: &SecretString,
+) -> Result<(), ProtoError> {
+    config
+        .insert_json5(key, &json_str(value.expose_secret()))
+        .map_err(|_| ProtoError::Config {
+            setting: key.into(),
+            detail: "the value (not shown: it is secret) was refused".into(),
+        })
 }
 
 fn insert(config: &mut zenoh::Config, key: &str, value: &str) -> Result<(), ProtoError> {

@@ -1,6 +1,6 @@
 //! Session options become the Zenoh configuration they describe.
 
-use atoc_proto::{Mode, SessionOptions};
+use atoc_proto::{Mode, PEER_DEFAULT_LISTEN, SecretString, SessionOptions};
 
 fn get(config: &atoc_proto::zenoh::Config, key: &str) -> String {
     config.get_json(key).unwrap()
@@ -45,7 +45,7 @@ fn options_override_a_config_file() {
         listen: vec!["tcp/0.0.0.0:7447".into()],
         config_file: Some(path.clone()),
         user: Some("learner".into()),
-        password: Some("pa\"ss".into()),
+        password: Some(SecretString::new("pa\"ss".into())),
         ..SessionOptions::default()
     };
     let c = opts.to_config().unwrap();
@@ -85,4 +85,69 @@ fn bad_settings_name_the_setting() {
             .to_string()
             .contains("peer, client, router")
     );
+}
+
+#[test]
+fn a_peer_listens_on_loopback_unless_told_otherwise() {
+    // Zenoh's own default for a peer is tcp/[::]:0: every interface.
+    let c = SessionOptions::peer_connect("tcp/127.0.0.1:7447")
+        .to_config()
+        .unwrap();
+    assert_eq!(
+        get(&c, "listen/endpoints"),
+        format!("[\"{PEER_DEFAULT_LISTEN}\"]")
+    );
+    assert_eq!(PEER_DEFAULT_LISTEN, "tcp/127.0.0.1:0");
+    // Asked for: the flag, or a config file's endpoints.
+    let c = SessionOptions {
+        listen: vec!["tcp/0.0.0.0:7448".into()],
+        ..SessionOptions::default()
+    }
+    .to_config()
+    .unwrap();
+    assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/0.0.0.0:7448\"]");
+    let path = std::env::temp_dir().join(format!("atoc-listen-{}.json5", std::process::id()));
+    std::fs::write(&path, r#"{ listen: { endpoints: ["tcp/0.0.0.0:7449"] } }"#).unwrap();
+    let c = SessionOptions {
+        config_file: Some(path.clone()),
+        ..SessionOptions::default()
+    }
+    .to_config();
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(
+        get(&c.unwrap(), "listen/endpoints"),
+        "[\"tcp/0.0.0.0:7449\"]"
+    );
+    // A client listens nowhere by Zenoh's default; that stays so.
+    let client = SessionOptions::client("tcp/10.0.0.1:7447")
+        .to_config()
+        .unwrap();
+    assert!(!get(&client, "listen/endpoints").contains("127.0.0.1:0"));
+}
+
+#[test]
+fn the_password_stays_out_of_debug_output_and_errors() {
+    let secret = "s3cret-pa55word";
+    let opts = SessionOptions {
+        mode: Mode::Client,
+        connect: vec!["tcp/10.0.0.1:7447".into()],
+        user: Some("actor".into()),
+        password: Some(SecretString::new(secret.into())),
+        ..SessionOptions::default()
+    };
+    let shown = format!("{opts:?} {opts:#?} {}", opts.open_hint("actor"));
+    assert!(!shown.contains(secret), "{shown}");
+    assert!(shown.contains("REDACTED"), "{shown}");
+    // The config it makes does carry it (Zenoh needs it), so the options are not empty.
+    let c = opts.to_config().unwrap();
+    assert_eq!(
+        get(&c, "transport/auth/usrpwd/password"),
+        format!("\"{secret}\"")
+    );
+    // A password without a user is refused without showing it.
+    let half = SessionOptions { user: None, ..opts };
+    let err = half.to_config().unwrap_err();
+    let shown = format!("{err} {err:?}");
+    assert!(shown.contains("user/password"), "{shown}");
+    assert!(!shown.contains(secret), "{shown}");
 }
