@@ -9,8 +9,9 @@
 #   docker compose down                        # the run directory stays in the `runs` volume
 #
 # TLS instead of TCP: docker compose -f docker-compose.yml -f deploy/docker-compose.tls.yml up
-# More machines: publish 7447 (below) and run `atoc actor --mode client --connect tcp/HOST:7447`
-# there (deploy/README.md). Multicast scouting is off everywhere; every endpoint is explicit.
+# More machines: the router port 7447 is published on 127.0.0.1 only; ATOC_ROUTER_BIND=0.0.0.0
+# docker compose up publishes it on every interface, then run
+# `atoc actor --mode client --connect tcp/HOST:7447` there (deploy/README.md). Multicast scouting is off everywhere; every endpoint is explicit.
 name: atoc
 
 x-atoc: &atoc
@@ -43,8 +44,10 @@ services:
     secrets:
       - source: zenoh_users
         target: /atoc/deploy/secrets/users.txt
+    # Published on this host's loopback only: other machines cannot reach the router unless you
+    # say so, e.g. ATOC_ROUTER_BIND=0.0.0.0 (every interface) or the address of one interface.
     ports:
-      - "7447:7447"
+      - "${ATOC_ROUTER_BIND:-127.0.0.1}:7447:7447"
 
   learner:
     <<: *atoc

@@ -116,6 +116,21 @@ fn compose(path: &Path) -> Value {
     v
 }
 
+/// `s` as compose reads it with no variable set: every `${NAME:-default}` becomes `default`.
+fn with_env_defaults(s: &str) -> String {
+    let mut out = String::new();
+    let mut rest = s;
+    while let Some(start) = rest.find("${") {
+        out.push_str(&rest[..start]);
+        let end = rest[start..].find('}').expect("unclosed ${") + start;
+        let inner = &rest[start + 2..end];
+        let (_, default) = inner.split_once(":-").unwrap_or((inner, ""));
+        out.push_str(default);
+        rest = &rest[end + 1..];
+    }
+    out + rest
+}
+
 fn strings(v: &Value) -> Vec<String> {
     v.as_sequence()
         .map(|s| {
@@ -297,7 +312,10 @@ fn compose_file_services_are_valid_and_safe() {
     );
     let listen = json(&zc, "listen/endpoints");
     assert_eq!(listen, serde_json::json!(["tcp/0.0.0.0:7447"]));
-    assert_eq!(strings(&router["ports"]), ["7447:7447"]);
+    // Published on loopback unless the operator names another address.
+    let ports = strings(&router["ports"]);
+    assert_eq!(ports, ["${ATOC_ROUTER_BIND:-127.0.0.1}:7447:7447"]);
+    assert_eq!(with_env_defaults(&ports[0]), "127.0.0.1:7447:7447");
 
     assert_eq!(
         check_atoc_services(&r.join("docker-compose.yml"), &top, false),
