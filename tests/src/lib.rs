@@ -140,8 +140,11 @@ impl Proc {
     pub fn spawn(name: &str, mut cmd: Command, log_dir: &Path) -> Proc {
         let log = log_dir.join(format!("{name}.log"));
         let out = std::fs::File::create(&log).unwrap();
+        // The caller's RUST_LOG wins (a test may want debug logs); otherwise quiet Zenoh.
+        if !cmd.get_envs().any(|(k, _)| k == "RUST_LOG") {
+            cmd.env("RUST_LOG", "info,zenoh=warn");
+        }
         let child = cmd
-            .env("RUST_LOG", "info,zenoh=warn")
             .stdin(Stdio::null())
             .stdout(out.try_clone().unwrap())
             .stderr(out)

@@ -13,7 +13,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use atoc_proto::zenoh::Session;
-use atoc_proto::{Mode, SessionOptions};
+use atoc_proto::{Mode, SecretString, SessionOptions};
 
 use crate::{Proc, Watch, atoc_bin, free_port, read, repo, runtime, small_config};
 
@@ -37,17 +37,32 @@ pub struct Site {
     tmp: tempfile::TempDir,
     transport: Transport,
     port: u16,
+    /// The per-actor users `deploy/make-credentials.sh --actors` made (empty: the shared `actor`).
+    actors: Vec<String>,
     /// The run's name.
     pub run: String,
 }
 
 impl Site {
+    /// A site with the repository's router configs and the shared `actor` user (the compose demo).
     pub fn new(run: &str, transport: Transport) -> Site {
+        Site::build(run, transport, &[])
+    }
+
+    /// A site with one user per actor in `actors` and the router config
+    /// `deploy/make-credentials.sh --actors` generates for them.
+    pub fn per_actor(run: &str, transport: Transport, actors: &[&str]) -> Site {
+        assert!(!actors.is_empty(), "a per-actor site needs actors");
+        Site::build(run, transport, actors)
+    }
+
+    fn build(run: &str, transport: Transport, actors: &[&str]) -> Site {
         let tmp = tempfile::tempdir().unwrap();
         let site = Site {
             tmp,
             transport,
             port: free_port(),
+            actors: actors.iter().map(|a| a.to_string()).collect(),
             run: run.into(),
         };
         let root = site.root();
@@ -71,10 +86,16 @@ impl Site {
             let local = text.replace(&listen, &format!("\"{scheme}/127.0.0.1:{}\"", site.port));
             std::fs::write(root.join(dir).join("router.json5"), local).unwrap();
         }
-        run_script(
-            &repo().join("deploy/make-credentials.sh"),
-            &[root.join("deploy/secrets").to_str().unwrap()],
-        );
+        // The script beside the site's configs, as in the repository: --actors generates the
+        // router configs from the site's copies (with their local port).
+        let script = root.join("deploy/make-credentials.sh");
+        std::fs::copy(repo().join("deploy/make-credentials.sh"), &script).unwrap();
+        let mut args = vec![root.join("deploy/secrets").to_str().unwrap().to_string()];
+        if !actors.is_empty() {
+            args.extend(["--actors".to_string(), actors.join(",")]);
+        }
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        run_script(&script, &args);
         if transport == Transport::Tls {
             let tls = root.join("deploy/secrets/tls");
             run_script(
@@ -102,19 +123,29 @@ impl Site {
         }
     }
 
-    fn password_file(&self, role: &str) -> PathBuf {
+    pub fn password_file(&self, role: &str) -> PathBuf {
         self.root()
             .join("deploy/secrets")
             .join(format!("{role}.password"))
     }
 
+    /// The password of `user`, as `deploy/make-credentials.sh` wrote it.
     pub fn password(&self, role: &str) -> String {
         read(&self.password_file(role)).trim().to_string()
     }
 
+    /// The router config this site runs, relative to its root.
+    fn router_config(&self) -> String {
+        match (self.actors.is_empty(), self.transport) {
+            (true, t) => format!("{}/router.json5", t.dir()),
+            (false, Transport::Tcp) => "deploy/secrets/router.json5".into(),
+            (false, Transport::Tls) => "deploy/secrets/router-tls.json5".into(),
+        }
+    }
+
     /// Starts `atoc router` on the site's router config and waits until it accepts connections.
     pub fn router(&self) -> Proc {
-        let cfg = format!("{}/router.json5", self.transport.dir());
+        let cfg = self.router_config();
         let mut router = spawn("router", self.root(), &["router", "--config", &cfg], &[]);
         let t = Instant::now();
         while std::net::TcpStream::connect(("127.0.0.1", self.port)).is_err() {
@@ -137,6 +168,18 @@ impl Site {
     /// An `atoc learner|actor` process as the compose services run it: client mode, the repo's
     /// client config, credentials from the environment and a password file.
     pub fn client(&self, name: &str, user: &str, password_file: &Path, args: &[&str]) -> Proc {
+        self.client_env(name, user, password_file, args, &[])
+    }
+
+    /// [`Site::client`] with more environment (e.g. `RUST_LOG`).
+    pub fn client_env(
+        &self,
+        name: &str,
+        user: &str,
+        password_file: &Path,
+        args: &[&str],
+        env: &[(&str, &str)],
+    ) -> Proc {
         let zcfg = format!("{}/client.json5", self.transport.dir());
         let endpoint = self.endpoint();
         let mut all: Vec<&str> = args.to_vec();
@@ -151,12 +194,9 @@ impl Site {
             &endpoint,
         ]);
         let pw = password_file.to_str().unwrap();
-        spawn(
-            name,
-            self.root(),
-            &all,
-            &[("ATOC_ZENOH_USER", user), ("ATOC_ZENOH_PASSWORD_FILE", pw)],
-        )
+        let mut env = env.to_vec();
+        env.extend([("ATOC_ZENOH_USER", user), ("ATOC_ZENOH_PASSWORD_FILE", pw)]);
+        spawn(name, self.root(), &all, &env)
     }
 
     pub fn learner(&self) -> Proc {
@@ -168,13 +208,10 @@ impl Site {
         )
     }
 
+    /// An `atoc actor` named `id`, logged in as `id` on a per-actor site, else as `actor`.
     pub fn actor(&self, id: &str) -> Proc {
-        self.client(
-            id,
-            "actor",
-            &self.password_file("actor"),
-            &["actor", "--id", id],
-        )
+        let user = if self.actors.is_empty() { "actor" } else { id };
+        self.client(id, user, &self.password_file(user), &["actor", "--id", id])
     }
 
     /// Session options of an in-process client with these credentials.
@@ -183,7 +220,7 @@ impl Site {
             mode: Mode::Client,
             connect: vec![self.endpoint()],
             user: user.map(Into::into),
-            password: password.map(Into::into),
+            password: password.map(|p| SecretString::new(p.to_string())),
             ..SessionOptions::default()
         }
     }

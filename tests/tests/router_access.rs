@@ -1,10 +1,14 @@
 //! What `atoc router` lets in and what it lets each role put (deploy/README.md): wrong or missing
-//! credentials are refused, and an actor's credentials cannot speak for the learner while the
-//! learner trains on. The site is laid out by [`atoc_tests::site`].
+//! credentials are refused, an actor's credentials cannot speak for the learner while the
+//! learner trains on, with per-actor users (`deploy/make-credentials.sh --actors`) an actor
+//! cannot speak for another actor, and no password reaches a log. The site is laid out by
+//! [`atoc_tests::site`].
 
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use atoc_proto::zenoh::Session;
+use atoc_proto::zenoh::pubsub::Subscriber;
 use atoc_proto::{Weights, keys};
 use atoc_tests::site::{Site, Transport};
 use atoc_tests::{LONG, Watch, read, runtime, serial};
@@ -210,4 +214,225 @@ fn actor_credentials_cannot_publish_weights_and_the_learner_trains_on() {
         &logs,
         |m| m.rejected() >= 1,
     );
+}
+
+/// A key (`token KEY` for a liveliness token) and its payload.
+type Sample = (String, Vec<u8>);
+
+/// Every (key, payload) a subscriber on `atoc/<run>/**` and a liveliness subscriber on
+/// `atoc/<run>/alive/*` of `m`'s session receive, as they arrive.
+#[derive(Clone, Default)]
+struct Spy {
+    seen: Arc<Mutex<Vec<Sample>>>,
+}
+
+impl Spy {
+    /// Keeps the subscribers alive for as long as the returned guards live.
+    fn start(m: &Watch, run: &str) -> (Spy, Subscriber<()>, Subscriber<()>) {
+        let spy = Spy::default();
+        let (a, b) = (spy.clone(), spy.clone());
+        let data =
+            m.rt.block_on(async {
+                m.session
+                    .declare_subscriber(format!("atoc/{run}/**"))
+                    .callback(move |s| {
+                        let key = s.key_expr().as_str().to_string();
+                        a.seen
+                            .lock()
+                            .unwrap()
+                            .push((key, s.payload().to_bytes().to_vec()));
+                    })
+                    .await
+            })
+            .unwrap();
+        let tokens =
+            m.rt.block_on(async {
+                m.session
+                    .liveliness()
+                    .declare_subscriber(keys::alive_all(run))
+                    .history(true)
+                    .callback(move |s| {
+                        let key = format!("token {}", s.key_expr().as_str());
+                        b.seen.lock().unwrap().push((key, Vec::new()));
+                    })
+                    .await
+            })
+            .unwrap();
+        (spy, data, tokens)
+    }
+
+    fn has(&self, key: &str, payload: &[u8]) -> bool {
+        self.seen
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|(k, p)| k == key && p == payload)
+    }
+
+    fn has_token(&self, key: &str) -> bool {
+        let t = format!("token {key}");
+        self.seen.lock().unwrap().iter().any(|(k, _)| *k == t)
+    }
+
+    /// Waits up to 30 s for `cond`; false if it never held.
+    fn wait(&self, mut cond: impl FnMut(&Spy) -> bool) -> bool {
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(30) {
+            if cond(self) {
+                return true;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        false
+    }
+}
+
+#[test]
+fn per_actor_credentials_put_only_under_their_own_name() {
+    let _g = serial();
+    let site = Site::per_actor("deploy-own", Transport::Tcp, &["actor-0", "actor-1"]);
+    let router = site.router();
+    let learner = site.learner();
+    // A real actor under its own user: the generated rules let it do all an actor does.
+    let a0 = site.actor("actor-0");
+    let mut m = site.monitor();
+    let logs = [&router, &learner, &a0];
+    m.until(
+        LONG,
+        "actor-0 training through the per-actor router",
+        &logs,
+        |m| {
+            m.last_learner
+                .as_ref()
+                .is_some_and(|l| l.updates >= 10 && l.per_actor.contains_key("actor-0"))
+                && m.last_actor.contains_key("actor-0")
+                && !m.weights_seen.is_empty()
+        },
+    );
+    let team = m.team();
+    let run = site.run.clone();
+    assert!(
+        site.open(&m.rt, Some("actor"), Some(&site.password("actor-0")))
+            .is_err(),
+        "a per-actor site has no shared `actor` user"
+    );
+
+    let (spy, _data, _tokens) = Spy::start(&m, &run);
+    let rogue = site
+        .open(&m.rt, Some("actor-0"), Some(&site.password("actor-0")))
+        .expect("actor-0's credentials connect");
+    let forged = b"forged-by-actor-0".to_vec();
+    for key in [
+        keys::experience(&run, &team, "actor-1"),
+        keys::dq(&run, &team, "actor-1"),
+        keys::actor_status(&run, "actor-1"),
+    ] {
+        put(&m.rt, &rogue, &key, forged.clone());
+    }
+    // Wildcards cover actor-1's keys too; the router must not let them through either (if
+    // this Zenoh refuses such a put locally, nothing is sent, which is as good).
+    for key in [format!("atoc/{run}/exp/{team}/*"), format!("atoc/{run}/**")] {
+        let _ =
+            m.rt.block_on(async { rogue.put(key, forged.clone()).await });
+    }
+    let _forged_token =
+        m.rt.block_on(async {
+            rogue
+                .liveliness()
+                .declare_token(keys::alive(&run, "actor-1"))
+                .await
+        })
+        .expect("declaring is not refused locally");
+    // Control: the same session may put under its own name, and what it put before arrived
+    // before this (one session, one link, in order).
+    let own = keys::experience(&run, &team, "actor-0");
+    put(&m.rt, &rogue, &own, b"own-by-actor-0".to_vec());
+    assert!(
+        spy.wait(|s| s.has(&own, b"own-by-actor-0")),
+        "actor-0's put under its own name never arrived\n{}",
+        router.log_tail()
+    );
+    std::thread::sleep(Duration::from_secs(1)); // token declarations travel on their own priority
+    let leaked: Vec<String> = spy
+        .seen
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|(k, p)| *p == forged || k.contains("actor-1"))
+        .map(|(k, _)| k.clone())
+        .collect();
+    assert!(
+        leaked.is_empty(),
+        "actor-0's credentials spoke for actor-1: {leaked:?}"
+    );
+
+    // actor-1's own credentials do reach those keys: the silence above was the ACL.
+    let a1 = site
+        .open(&m.rt, Some("actor-1"), Some(&site.password("actor-1")))
+        .expect("actor-1's credentials connect");
+    let mine = keys::experience(&run, &team, "actor-1");
+    put(&m.rt, &a1, &mine, b"own-by-actor-1".to_vec());
+    let _token =
+        m.rt.block_on(async {
+            a1.liveliness()
+                .declare_token(keys::alive(&run, "actor-1"))
+                .await
+        })
+        .unwrap();
+    let alive = keys::alive(&run, "actor-1");
+    assert!(
+        spy.wait(|s| s.has(&mine, b"own-by-actor-1") && s.has_token(&alive)),
+        "actor-1's own put and token never arrived\n{}",
+        router.log_tail()
+    );
+}
+
+#[test]
+fn passwords_never_reach_logs_or_errors() {
+    let _g = serial();
+    let site = Site::new("deploy-quiet", Transport::Tcp);
+    let router = site.router();
+    // Zenoh's debug logs include its whole config when a session opens: asked for here.
+    let debug = [("RUST_LOG", "debug")];
+    let args = ["actor", "--id", "a-quiet"];
+    let mut actor = site.client_env(
+        "a-quiet",
+        "actor",
+        &site.password_file("actor"),
+        &args,
+        &debug,
+    );
+    let mut m = site.monitor();
+    m.until(
+        LONG,
+        "the actor's status through the router",
+        &[&router, &actor],
+        |m| m.last_actor.contains_key("a-quiet"),
+    );
+    actor.signal(atoc_tests::Signal::SIGINT);
+    actor.wait(Duration::from_secs(60));
+
+    let wrong = site.root().join("wrong.password");
+    std::fs::write(&wrong, "wrong-password-for-the-log-test\n").unwrap();
+    let args = ["actor", "--id", "a-wrong"];
+    let mut refused = site.client_env("a-wrong", "actor", &wrong, &args, &debug);
+    assert!(!refused.wait(Duration::from_secs(90)).success());
+
+    for (p, secret) in [
+        (&actor, site.password("actor")),
+        (&refused, "wrong-password-for-the-log-test".to_string()),
+    ] {
+        let log = read(&p.log);
+        assert!(
+            log.contains("DEBUG") && log.contains("zenoh"),
+            "{}: the test needs Zenoh's debug logs\n{}",
+            p.name,
+            p.log_tail()
+        );
+        assert!(
+            !log.contains(&secret),
+            "{}'s log shows its password",
+            p.name
+        );
+    }
 }
