@@ -10,12 +10,13 @@ use anyhow::Result;
 use atoc_model::{Method, TeamNets, team_seed};
 use atoc_proto::{
     ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, LearnerStatus, Step,
-    Weights,
+    ViewFrame, Weights,
 };
 
 use crate::pace::Pace;
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamEnvStep, TeamPolicy};
 use crate::service::{ActorConfig, ActorSummary};
+use crate::view::{FrameId, frame};
 
 /// The team whose stream paces this actor: its batches are the ones the learner's limiter
 /// counts (every team sees every env step; the first in the world's order is in every scenario).
@@ -46,6 +47,10 @@ pub struct ActorCore {
     finished: Vec<EpisodeReport>,
     recent_returns: VecDeque<f64>,
     last_metrics: BTreeMap<String, f64>,
+    /// Random per process: a watcher tells a restarted actor from a stale frame by it.
+    view_incarnation: u64,
+    /// Live-view frames made so far (the next frame's `seq`).
+    view_frames: u64,
 }
 
 impl ActorCore {
@@ -91,6 +96,8 @@ impl ActorCore {
             finished: Vec::new(),
             recent_returns: VecDeque::new(),
             last_metrics: BTreeMap::new(),
+            view_incarnation: rand::random(),
+            view_frames: 0,
             rollout,
             team_names,
         })
@@ -250,6 +257,21 @@ impl ActorCore {
         Ok(sends)
     }
 
+    /// The live-view frame of `env` now, counted in the status; `None` for an env this actor
+    /// does not have.
+    pub fn view_frame(&mut self, env: usize) -> Option<ViewFrame> {
+        let episode = *self.episode.get(env)?;
+        let id = FrameId {
+            actor: &self.id,
+            incarnation: self.view_incarnation,
+            seq: self.view_frames,
+            episode,
+        };
+        let f = frame(&self.rollout, env, id);
+        self.view_frames += 1;
+        Some(f)
+    }
+
     /// The status to publish; hands over the episode reports gathered since the last one.
     pub fn status(&mut self) -> ActorStatus {
         let n = self.recent_returns.len().max(1) as f64;
@@ -263,6 +285,7 @@ impl ActorCore {
             version_in_use: self.rollout.policies[PACE_TEAM].version,
             waiting: self.waiting,
             finished: std::mem::take(&mut self.finished),
+            view_frames: self.view_frames,
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod pace;
 pub mod rollout;
 pub mod service;
 pub mod settings;
+pub mod view;
 
 pub use crate::core::{ActorCore, Outgoing};
 /// The world crate, so the CLI can build scenarios without depending on it directly.

@@ -159,6 +159,7 @@ mod tests {
             warming_up: allowed == u64::MAX,
             seq_gaps: 0,
             attention_updates: 0,
+            losses: BTreeMap::new(),
         }
     }
 

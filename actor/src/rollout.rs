@@ -79,6 +79,9 @@ pub struct Rollout {
     noise: Vec<OuNoise>,
     /// Groups in force, `[team][env]`, refreshed every `T` steps.
     groups: Vec<Vec<Vec<Group>>>,
+    /// Attention probabilities `p` of the last grouping, `[team][env]` (empty before the first,
+    /// and for methods without an attention unit): what the live view shades agents by.
+    attention: Vec<Vec<Vec<f32>>>,
     /// Step index inside the current episode, per env.
     t: Vec<usize>,
     comm_agent_steps: Vec<Vec<u64>>,
@@ -131,6 +134,7 @@ impl Rollout {
                 })
                 .collect(),
             groups: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
+            attention: teams.iter().map(|_| vec![Vec::new(); e]).collect(),
             comm_agent_steps: teams.iter().map(|_| vec![0; e]).collect(),
             dq: teams
                 .iter()
@@ -150,6 +154,22 @@ impl Rollout {
 
     pub fn n_envs(&self) -> usize {
         self.world.n_envs()
+    }
+
+    /// The groups in force in one env of one team.
+    pub fn groups(&self, team: usize, env: usize) -> &[Group] {
+        &self.groups[team][env]
+    }
+
+    /// The attention probabilities of one env of one team at its last grouping (empty when the
+    /// method has none, or before the first grouping).
+    pub fn attention(&self, team: usize, env: usize) -> &[f32] {
+        &self.attention[team][env]
+    }
+
+    /// Step index inside the current episode of one env.
+    pub fn step_in_episode(&self, env: usize) -> usize {
+        self.t[env]
     }
 
     /// Steps every env once (on the compute pool, where burn's parallel matmuls run best).
@@ -225,6 +245,7 @@ impl Rollout {
                 continue;
             }
             let p = &probs[env * n..(env + 1) * n];
+            self.attention[team][env] = p.to_vec();
             let initiators = self
                 .settings
                 .initiators(p, mode == Mode::Train, &mut self.rng);

@@ -42,12 +42,18 @@ pub struct ActorSummary {
 }
 
 const STATUS_EVERY: Duration = Duration::from_secs(1);
+/// Live-view pace while watched: 4 frames a second, enough to follow agents moving.
+const VIEW_EVERY: Duration = Duration::from_millis(250);
+/// The env the live view shows.
+const VIEW_ENV: usize = 0;
 
 struct Links {
     session: Session,
     exp: Vec<Publisher<'static>>,
     dq: Vec<Publisher<'static>>,
     status: Publisher<'static>,
+    /// Put on only while a subscriber matches (someone watches).
+    view: Publisher<'static>,
     weights: MessageQueue<Weights>,
     learner: MessageQueue<LearnerStatus>,
     _alive: LivelinessToken,
@@ -69,6 +75,7 @@ impl Links {
         }
         // Reliable: the status carries the finished episodes' reports, which the learner logs.
         let status = atoc_proto::reliable_publisher(&session, &keys::actor_status(run, id)).await?;
+        let view = atoc_proto::view_publisher(&session, &keys::view(run, id)).await?;
         // Drop-oldest queues: only the newest weights and status matter, and a blocking queue here
         // could close a cycle (actor blocked putting experience, learner blocked putting weights).
         let weights = MessageQueue::subscribe_latest(&session, &keys::weights_all(run), 4).await?;
@@ -80,6 +87,7 @@ impl Links {
             exp,
             dq,
             status,
+            view,
             weights,
             learner,
             _alive: alive,
@@ -94,6 +102,7 @@ struct Actor {
     links: Links,
     core: ActorCore,
     last_status: Instant,
+    last_view: Instant,
 }
 
 /// Runs an actor until `stop` is set.
@@ -125,6 +134,7 @@ impl Actor {
             links,
             core,
             last_status: Instant::now() - STATUS_EVERY,
+            last_view: Instant::now(),
         })
     }
 
@@ -168,6 +178,23 @@ impl Actor {
         }
         if self.last_status.elapsed() >= STATUS_EVERY {
             self.publish_status()?;
+        }
+        if self.last_view.elapsed() >= VIEW_EVERY {
+            self.publish_view()?;
+        }
+        Ok(())
+    }
+
+    /// A live-view frame, only while a subscriber matches the view key: a run that nobody
+    /// watches makes and sends none.
+    fn publish_view(&mut self) -> Result<()> {
+        self.last_view = Instant::now();
+        if !self.rt.block_on(atoc_proto::watched(&self.links.view))? {
+            return Ok(());
+        }
+        if let Some(frame) = self.core.view_frame(VIEW_ENV) {
+            self.rt
+                .block_on(atoc_proto::put_message(&self.links.view, &frame))?;
         }
         Ok(())
     }

@@ -269,3 +269,47 @@ fn the_neighbours_critic_gets_each_agents_nearest_teammates_and_its_delta_q() {
             && f.delta_q[0].delta_q.iter().all(|d| d.is_finite()))
     );
 }
+
+#[test]
+fn a_view_frame_shows_every_agent_its_attention_and_the_groups_in_force() {
+    use atoc_actor::view::{FrameId, frame};
+    use atoc_proto::Message;
+    let id = |seq| FrameId {
+        actor: "a0",
+        incarnation: 7,
+        seq,
+        episode: 0,
+    };
+    let mut r = rollout(Method::Atoc);
+    r.step(Mode::Train).unwrap();
+    r.step(Mode::Train).unwrap();
+    let f = frame(&r, 1, id(0));
+    f.validate().unwrap();
+    let team = &f.teams[0];
+    let world_pos: Vec<f32> = r
+        .world
+        .env(1)
+        .agent_positions(0)
+        .iter()
+        .flat_map(|p| [p.x, p.y])
+        .collect();
+    assert_eq!(team.positions.shape, vec![8, 2]);
+    assert_eq!(team.positions.data, world_pos);
+    assert_eq!(team.attention.data, r.attention(0, 1));
+    assert_eq!(team.attention.data.len(), 8);
+    assert!(
+        !team.groups.is_empty(),
+        "everyone initiates under threshold 0"
+    );
+    assert_eq!(team.groups.len(), r.groups(0, 1).len());
+    assert_eq!((f.env, f.step, f.scenario.as_str()), (1, 2, "navigation"));
+    assert_eq!(f.landmarks.shape, vec![8, 3]);
+    assert_eq!(f.ball.shape, vec![0, 3]);
+
+    // A baseline without an attention unit: no p, no groups, still a valid frame.
+    let mut d = rollout(Method::Ddpg);
+    d.step(Mode::Train).unwrap();
+    let f = frame(&d, 0, id(1));
+    f.validate().unwrap();
+    assert!(f.teams[0].attention.data.is_empty() && f.teams[0].groups.is_empty());
+}

@@ -444,6 +444,7 @@ impl LearnerCore {
             warming_up: self.limiter.warming_up(),
             seq_gaps: self.senders.seq_gaps(),
             attention_updates: self.attention_updates,
+            losses: BTreeMap::new(),
         }
     }
 

@@ -144,6 +144,8 @@ struct Learner {
     last_status: Instant,
     last_checkpoint: Instant,
     episodes_seen: BTreeMap<String, u64>,
+    /// The last metrics interval's losses, repeated in every status until the next interval.
+    losses: BTreeMap<String, f64>,
 }
 
 /// Runs the learner until `stop` is set or its budget is spent; always leaves a checkpoint.
@@ -211,6 +213,7 @@ impl Learner {
             last_status: now,
             last_checkpoint: now,
             episodes_seen: BTreeMap::new(),
+            losses: BTreeMap::new(),
         })
     }
 
@@ -383,6 +386,7 @@ impl Learner {
         let (iv, secs) = (self.core.interval(), self.timing.secs());
         st.updates_per_s = iv.updates as f64 / secs;
         st.steps_per_s = iv.env_steps as f64 / secs;
+        st.losses = self.losses.clone();
         st
     }
 
@@ -402,7 +406,7 @@ impl Learner {
         let secs = timing.secs();
         let n = iv.team_updates.max(1) as f64;
         let c = self.core.counters();
-        self.metrics.write(&IntervalLine {
+        let line = IntervalLine {
             kind: "interval",
             time_s: self.started.elapsed().as_secs_f64(),
             updates: c.updates,
@@ -419,7 +423,17 @@ impl Learner {
             policy_lag: iv.lag_sum / iv.lag_n.max(1) as f64,
             rejected,
             overhead_share: overhead_share(secs, timing.update_time, timing.idle_time),
-        })?;
+        };
+        self.metrics.write(&line)?;
+        self.losses = [
+            ("critic_loss", line.critic_loss),
+            ("actor_loss", line.actor_loss),
+            ("q_mean", line.q_mean),
+            ("attention_loss", line.attention_loss),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| Some((k.to_owned(), v.filter(|v| v.is_finite())?)))
+        .collect();
         Ok(())
     }
 

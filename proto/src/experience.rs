@@ -188,6 +188,15 @@ impl GroupScratch {
     }
 }
 
+/// The group rules for one step's groups on their own (the live view's groups).
+pub(crate) fn validate_group_list(
+    groups: &[Group],
+    n_agents: u32,
+    field: &dyn Fn() -> String,
+) -> Result<(), ProtoError> {
+    validate_groups(groups, n_agents, &mut GroupScratch::new(n_agents), field)
+}
+
 fn validate_groups(
     groups: &[Group],
     n_agents: u32,

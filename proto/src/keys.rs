@@ -61,6 +61,16 @@ pub fn alive_all(run: &str) -> String {
     format!("atoc/{run}/alive/*")
 }
 
+/// `atoc/<run>/view/<actor>`: [`crate::ViewFrame`]s of one actor, put only while subscribed.
+pub fn view(run: &str, actor: &str) -> String {
+    format!("atoc/{run}/view/{actor}")
+}
+
+/// `atoc/<run>/view/*`.
+pub fn view_all(run: &str) -> String {
+    format!("atoc/{run}/view/*")
+}
+
 /// Validates `(kind, name)` pairs, then joins them with `build`; e.g.
 /// `checked(&[("run", run), ("team", team), ("actor", actor)], || experience(run, team, actor))`.
 pub fn checked(

@@ -13,6 +13,7 @@ mod session;
 mod status;
 mod transport;
 mod validate;
+mod view;
 mod weights;
 
 pub use array::{F32Array, f32_le};
@@ -25,9 +26,10 @@ pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
     LatestBytes, MessageQueue, Received, alive_actors, declare_alive, fetch_latest, put_and_store,
     put_message, put_message_to, reliable_publisher, serve_latest, status_publisher, store_latest,
-    wait_for_subscribers,
+    view_publisher, wait_for_subscribers, watched,
 };
 pub use validate::{validate_label, validate_name};
+pub use view::{ViewFrame, ViewTeam};
 pub use weights::{NamedTensor, Weights};
 
 /// The Zenoh crate this protocol is built on, so callers use the same version.

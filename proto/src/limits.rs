@@ -36,3 +36,7 @@ pub const MAX_LABEL_LEN: usize = 128;
 /// Nesting depth the MessagePack reader follows (our messages nest 6 deep; unknown fields are
 /// skipped recursively, so this bounds the stack a crafted payload can use).
 pub const MAX_DEPTH: usize = 16;
+/// Teams in one `ViewFrame` (the scenarios have one or two).
+pub const MAX_VIEW_TEAMS: usize = 16;
+/// Largest coordinate or radius magnitude in a `ViewFrame` (the arenas are a few units wide).
+pub const MAX_VIEW_COORD: f64 = 1e4;

@@ -28,6 +28,10 @@ pub struct ActorStatus {
     /// Episodes finished since the previous status, one report per env and team; the learner
     /// writes them to `metrics.jsonl`. (Added by the lead for the training loop.)
     pub finished: Vec<EpisodeReport>,
+    /// Live-view frames put since the actor started (0 while nobody watches). Absent in
+    /// statuses from before the live view: read as 0.
+    #[serde(default)]
+    pub view_frames: u64,
 }
 
 /// One finished episode of one env and team, as an actor saw it.
@@ -145,6 +149,11 @@ pub struct LearnerStatus {
     pub seq_gaps: u64,
     /// Attention-unit updates made from ΔQ batches.
     pub attention_updates: u64,
+    /// The latest metrics interval's learner losses by name (`critic_loss`, `actor_loss`,
+    /// `q_mean`, `attention_loss`; a name is absent when the interval had none). Absent in
+    /// statuses from before it existed: read as empty.
+    #[serde(default)]
+    pub losses: BTreeMap<String, f64>,
 }
 
 impl Message for LearnerStatus {
@@ -183,6 +192,16 @@ impl Message for LearnerStatus {
         )?;
         for reason in self.rejected.keys() {
             validate_label("rejected reason", reason)?;
+        }
+        check_len(
+            || "losses.len".into(),
+            self.losses.len(),
+            0,
+            MAX_MAP_ENTRIES,
+        )?;
+        for (name, &value) in &self.losses {
+            validate_label("loss", name)?;
+            check_finite_f64(|| format!("losses[{name}]"), value)?;
         }
         Ok(())
     }

@@ -44,6 +44,32 @@ pub async fn status_publisher(
     declare_publisher(session, key, CongestionControl::Drop).await
 }
 
+/// A publisher for live-view frames: `CongestionControl::Drop` and low priority, so a slow
+/// watcher never holds an actor back. Put on it only while [`watched`] says so.
+pub async fn view_publisher(
+    session: &Session,
+    key: &str,
+) -> Result<Publisher<'static>, ProtoError> {
+    let key = parse_key(key)?;
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(CongestionControl::Drop)
+        .priority(zenoh::qos::Priority::DataLow)
+        .await
+        .map_err(|e| ProtoError::zenoh(format!("declare publisher on {key}"), e))
+}
+
+/// Whether any subscriber matches `publisher` now. Zenoh knows the remote subscriptions locally
+/// (they were declared to this session), so asking costs no traffic; a subscriber that closes
+/// its session or loses its link is undeclared, and this turns false.
+pub async fn watched(publisher: &Publisher<'_>) -> Result<bool, ProtoError> {
+    publisher
+        .matching_status()
+        .await
+        .map(|s| s.matching())
+        .map_err(|e| ProtoError::zenoh(format!("matching status of {}", publisher.key_expr()), e))
+}
+
 async fn declare_publisher(
     session: &Session,
     key: &str,

@@ -194,6 +194,7 @@ fn actor_status() -> impl Strategy<Value = ActorStatus> {
                     version_in_use,
                     waiting,
                     finished: vec![],
+                    view_frames: steps / 7,
                 }
             },
         )
@@ -244,6 +245,10 @@ fn learner_status() -> impl Strategy<Value = LearnerStatus> {
                 warming_up,
                 seq_gaps,
                 attention_updates,
+                losses: std::collections::BTreeMap::from([(
+                    "critic_loss".to_owned(),
+                    steps_per_s / 3.0,
+                )]),
             },
         )
 }

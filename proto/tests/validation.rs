@@ -3,8 +3,8 @@
 mod common;
 
 use atoc_proto::{
-    DeltaQBatch, ExperienceBatch, Group, Message, ProtoError, SCHEMA, Weights, decode, decode_from,
-    encode, encode_checked, keys, limits, validate_label, validate_name,
+    DeltaQBatch, ExperienceBatch, Group, Message, ProtoError, SCHEMA, ViewFrame, Weights, decode,
+    decode_from, encode, encode_checked, keys, limits, validate_label, validate_name,
 };
 use common::*;
 
@@ -337,4 +337,67 @@ fn neighbour_slots_are_whole_rows_of_other_agents() {
     let mut wide = m;
     wide.steps[0].neighbours = vec![5; 5 * (limits::MAX_NEIGHBOUR_SLOTS + 1)];
     assert!(refuse(&wide).to_string().contains("K in 0..="));
+}
+
+#[test]
+fn view_frame_rules() {
+    view_frame("a0", 5).validate().unwrap();
+    let bad = |f: fn(&mut ViewFrame)| {
+        let mut m = view_frame("a0", 5);
+        f(&mut m);
+        refuse(&m)
+    };
+    // A method without an attention unit sends no p at all: still valid.
+    let mut no_p = view_frame("a0", 5);
+    no_p.teams[0].attention = atoc_proto::F32Array::vector(vec![]);
+    no_p.validate().unwrap();
+    let cases: [(fn(&mut ViewFrame), &str, &str); 9] = [
+        (
+            |m| m.teams[0].attention.data[2] = 1.5,
+            "invalid",
+            "teams[0].attention[2]",
+        ),
+        (
+            |m| m.teams[0].attention = atoc_proto::F32Array::vector(vec![0.5; 4]),
+            "shape",
+            "teams[0].attention",
+        ),
+        (
+            |m| m.teams[0].positions.data[3] = f32::NAN,
+            "non_finite",
+            "teams[0].positions",
+        ),
+        (
+            |m| m.teams[0].positions.data[0] = 2e4,
+            "invalid",
+            "teams[0].positions[0]",
+        ),
+        (
+            |m| m.teams[0].groups[0].members = vec![4, 5],
+            "group",
+            "teams[0].groups[0]",
+        ),
+        (|m| m.teams[0].radius = 0.0, "invalid", "teams[0].radius"),
+        (|m| m.teams.clear(), "out_of_range", "teams.len"),
+        (
+            |m| m.ball = atoc_proto::F32Array::zeros(vec![2, 3]),
+            "out_of_range",
+            "ball.shape[0]",
+        ),
+        (
+            |m| m.landmarks.data[5] = -1.0,
+            "invalid",
+            "landmarks[1].radius",
+        ),
+    ];
+    for (make, reason, field) in cases {
+        let err = bad(make);
+        assert_eq!(err.reason(), reason, "{err}");
+        assert!(err.to_string().contains(field), "{err} should name {field}");
+    }
+    let m = view_frame("a0", 5);
+    let bytes = encode(&m);
+    decode_from::<ViewFrame>(&keys::view("r", "a0"), &bytes).unwrap();
+    let err = decode_from::<ViewFrame>(&keys::view("r", "a1"), &bytes).unwrap_err();
+    assert_eq!(err.reason(), "key");
 }

@@ -9,7 +9,8 @@ use std::path::PathBuf;
 
 use atoc_proto::{
     ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group,
-    LearnerStatus, Message, NamedTensor, SCHEMA, Step, Weights, decode, encode,
+    LearnerStatus, Message, NamedTensor, SCHEMA, Step, ViewFrame, ViewTeam, Weights, decode,
+    encode,
 };
 use serde_json::{Value, json};
 
@@ -181,6 +182,7 @@ fn actor_status() -> ActorStatus {
             comm_rate: 0.25,
             metrics: BTreeMap::from([("collisions".into(), 3.0)]),
         }],
+        view_frames: 12,
     }
 }
 
@@ -208,6 +210,34 @@ fn learner_status() -> LearnerStatus {
         warming_up: false,
         seq_gaps: 0,
         attention_updates: 12,
+        losses: BTreeMap::from([("actor_loss".into(), -0.5), ("critic_loss".into(), 0.25)]),
+    }
+}
+
+fn view_frame() -> ViewFrame {
+    ViewFrame {
+        schema: SCHEMA,
+        actor: "actor-0".into(),
+        incarnation: 9_876_543_210,
+        seq: 3,
+        scenario: "navigation".into(),
+        env: 0,
+        episode: 5,
+        step: 7,
+        policy_version: 40,
+        arena: 1.0,
+        teams: vec![ViewTeam {
+            name: "agents".into(),
+            radius: 0.05,
+            positions: F32Array::new(vec![3, 2], vec![0.0, 0.5, -0.5, 0.25, 0.75, -1.0]).unwrap(),
+            attention: F32Array::vector(vec![0.75, 0.25, 0.5]),
+            groups: vec![Group {
+                initiator: 0,
+                members: vec![0, 2],
+            }],
+        }],
+        landmarks: F32Array::new(vec![1, 3], vec![0.5, -0.5, 0.05]).unwrap(),
+        ball: F32Array::zeros(vec![0, 3]),
     }
 }
 
@@ -222,6 +252,8 @@ fn vectors() -> Vec<Vector> {
     bad_checksum.checksum += 1;
     let mut bad_shape = delta_q();
     bad_shape.thoughts.shape = vec![2, 3];
+    let mut bad_view = view_frame();
+    bad_view.teams[0].attention.data[1] = 1.5;
     vec![
         vector(
             "experience_batch",
@@ -254,6 +286,12 @@ fn vectors() -> Vec<Vector> {
             None,
         ),
         vector(
+            "view_frame",
+            "live-view frame: 3 agents shaded by p, one group, one landmark, no ball",
+            &view_frame(),
+            None,
+        ),
+        vector(
             "bad_schema",
             "ExperienceBatch with schema 2: refused naming both versions",
             &bad_schema,
@@ -282,6 +320,12 @@ fn vectors() -> Vec<Vector> {
             "DeltaQBatch whose thoughts shape [2,3] disagrees with thought_dim 4",
             &bad_shape,
             Some("shape"),
+        ),
+        vector(
+            "bad_view_attention",
+            "ViewFrame whose teams[0].attention[1] = 1.5 is not a probability",
+            &bad_view,
+            Some("invalid"),
         ),
     ]
 }

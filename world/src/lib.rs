@@ -45,6 +45,7 @@ pub mod physics;
 pub mod predator_prey;
 mod pushball;
 mod scenario;
+mod scene;
 mod state;
 mod svg;
 mod vec_world;
@@ -55,6 +56,7 @@ pub use config::{
     ScenarioConfig,
 };
 pub use nalgebra::Vector2;
+pub use scene::{Disc, Scene, SceneTeam};
 pub use vec_world::{VecStep, VecWorld};
 pub use world::{
     ActionError, Entity, EnvStep, EpisodeSummary, Neighbour, PlaceError, TeamSpec, World,

@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::config::{ConfigError, ScenarioConfig};
 use crate::physics::V2;
+use crate::scene::Scene;
 use crate::state::{Outputs, State, Tally, Team};
 use crate::svg::Canvas;
 
@@ -213,6 +214,12 @@ impl World {
     pub fn ball(&self) -> Option<(V2, V2)> {
         let b = self.state.ball()?;
         Some((self.state.pos()[b], self.state.vel()[b]))
+    }
+
+    /// Positions and radii of every body now, for drawing elsewhere.
+    pub fn scene(&self) -> Scene {
+        let names: Vec<String> = self.teams.iter().map(|t| t.name.clone()).collect();
+        Scene::of(&self.state, self.cfg.scenario().arena(), &names)
     }
 
     /// The current state as a standalone SVG document (y up). `edges` are

@@ -6,7 +6,8 @@ use std::collections::BTreeMap;
 use atoc_proto::zenoh::Session;
 use atoc_proto::{
     ActorCounts, ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, Group,
-    LearnerStatus, NamedTensor, SCHEMA, SessionOptions, Step, Weights, open_session,
+    LearnerStatus, NamedTensor, SCHEMA, SessionOptions, Step, ViewFrame, ViewTeam, Weights,
+    open_session,
 };
 
 /// A deterministic float pattern: distinct per (seed, index), finite, sign-mixed.
@@ -116,6 +117,7 @@ pub fn actor_status(actor: &str) -> ActorStatus {
             comm_rate: 0.25,
             metrics: BTreeMap::from([("collisions".to_owned(), 1.0)]),
         }],
+        view_frames: 0,
     }
 }
 
@@ -143,6 +145,7 @@ pub fn learner_status() -> LearnerStatus {
         warming_up: false,
         seq_gaps: 0,
         attention_updates: 12,
+        losses: BTreeMap::from([("critic_loss".to_owned(), 0.25)]),
     }
 }
 
@@ -170,4 +173,39 @@ pub async fn sessions(n: usize) -> (Session, Vec<Session>) {
         );
     }
     (learner, actors)
+}
+
+/// A live-view frame of `n` agents with two groups and two landmarks.
+pub fn view_frame(actor: &str, n: u32) -> ViewFrame {
+    let positions: Vec<f32> = (0..2 * n).map(|i| i as f32 * 0.1 - 0.5).collect();
+    ViewFrame {
+        schema: SCHEMA,
+        actor: actor.to_owned(),
+        incarnation: 77,
+        seq: 3,
+        scenario: "navigation".into(),
+        env: 0,
+        episode: 4,
+        step: 9,
+        policy_version: 41,
+        arena: 1.0,
+        teams: vec![ViewTeam {
+            name: "agents".into(),
+            radius: 0.05,
+            positions: F32Array::matrix(n, 2, positions).unwrap(),
+            attention: F32Array::vector((0..n).map(|i| i as f32 / n as f32).collect()),
+            groups: vec![
+                Group {
+                    initiator: n - 1,
+                    members: vec![n - 1, 0],
+                },
+                Group {
+                    initiator: 1,
+                    members: vec![1, 0],
+                },
+            ],
+        }],
+        landmarks: F32Array::matrix(2, 3, vec![0.5, 0.5, 0.05, -0.5, 0.25, 0.05]).unwrap(),
+        ball: F32Array::zeros(vec![0, 3]),
+    }
 }
