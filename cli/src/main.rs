@@ -1,5 +1,6 @@
 //! `atoc`: train ATOC (and its baselines) with a learner and actors over Zenoh, evaluate, plot.
 
+mod animate;
 mod config;
 mod evaluate;
 mod net;
@@ -7,6 +8,7 @@ mod plot;
 mod render;
 mod signals;
 mod train;
+mod watch;
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -42,8 +44,10 @@ enum Cmd {
     Eval(evaluate::EvalArgs),
     /// Draw learning curves from a run's metrics.jsonl as PNG.
     Plot(plot::PlotArgs),
-    /// Draw one test game with a checkpoint as SVG frames, communication groups as edges.
+    /// Draw one test game with a checkpoint as SVG frames or an animated GIF, groups as edges.
     Render(render::RenderArgs),
+    /// Watch a running system live in the browser: the world, groups, attention, curves, tables.
+    Watch(watch::WatchArgs),
     /// Print the resolved run config as TOML (every field, with defaults) and exit.
     PrintConfig {
         #[command(flatten)]
@@ -109,6 +113,7 @@ fn main() {
         Cmd::Eval(a) => evaluate::run(a),
         Cmd::Plot(a) => plot::run(a),
         Cmd::Render(a) => render::run(a),
+        Cmd::Watch(a) => watch::run(a),
         Cmd::PrintConfig { config } => config
             .resolve()
             .and_then(|c| c.to_toml())
