@@ -3,6 +3,7 @@
 //! [`site`] lays out the deployment of deploy/README.md (a router with credentials and access
 //! control) for the tests that run through a router; [`Watch`] serves both.
 
+pub mod browser;
 pub mod site;
 
 pub use nix::sys::signal::Signal;
