@@ -47,21 +47,39 @@ fn draw<DB: DrawingBackend>(
     let area = root.apply_coord_spec(Cartesian2d::<
         plotters::coord::types::RangedCoordf64,
         plotters::coord::types::RangedCoordf64,
-    >::new(-half..half, half..-half, (0..PIXELS as i32, 0..PIXELS as i32)));
+    >::new(
+        -half..half,
+        half..-half,
+        (0..PIXELS as i32, 0..PIXELS as i32),
+    ));
     let grey = RGBColor(127, 140, 141).mix(0.7);
     for d in &p.scene.landmarks {
         area.draw(&Circle::new(at(d.x, d.y), px(d.radius), grey.filled()))?;
     }
     if let Some(b) = &p.scene.ball {
         let orange = RGBColor(211, 84, 0);
-        area.draw(&Circle::new((0.0, 0.0), px(b.radius), orange.stroke_width(1)))?;
-        area.draw(&Circle::new(at(b.x, b.y), px(b.radius), orange.mix(0.35).filled()))?;
+        area.draw(&Circle::new(
+            (0.0, 0.0),
+            px(b.radius),
+            orange.stroke_width(1),
+        ))?;
+        area.draw(&Circle::new(
+            at(b.x, b.y),
+            px(b.radius),
+            orange.mix(0.35).filled(),
+        ))?;
     }
     let amber = RGBColor(241, 196, 15);
     for (team, groups) in p.scene.teams.iter().zip(&p.groups) {
         for (initiator, members) in groups {
-            let Some(a) = team.positions.get(*initiator) else { continue };
-            for b in members.iter().skip(1).filter_map(|&m| team.positions.get(m)) {
+            let Some(a) = team.positions.get(*initiator) else {
+                continue;
+            };
+            for b in members
+                .iter()
+                .skip(1)
+                .filter_map(|&m| team.positions.get(m))
+            {
                 let line = vec![at(a[0], a[1]), at(b[0], b[1])];
                 area.draw(&PathElement::new(line, amber.stroke_width(2)))?;
             }
@@ -78,7 +96,11 @@ fn draw<DB: DrawingBackend>(
             } else {
                 HSLColor(hue, 0.6, 0.35).stroke_width(1)
             };
-            area.draw(&Circle::new(at(pos[0], pos[1]), px(team.radius), fill.filled()))?;
+            area.draw(&Circle::new(
+                at(pos[0], pos[1]),
+                px(team.radius),
+                fill.filled(),
+            ))?;
             area.draw(&Circle::new(at(pos[0], pos[1]), px(team.radius), ring))?;
         }
     }

@@ -61,8 +61,7 @@ pub fn run(a: RenderArgs) -> Result<()> {
         dev,
     )?;
     if a.gif.is_none() {
-        std::fs::create_dir_all(&a.out)
-            .with_context(|| format!("creating {}", a.out.display()))?;
+        std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     }
     let mut pictures = Vec::new();
     let steps = cfg.scenario.episode_len();
