@@ -42,12 +42,18 @@ pub struct ActorSummary {
 }
 
 const STATUS_EVERY: Duration = Duration::from_secs(1);
+/// Live-view pace while watched: 4 frames a second, enough to follow agents moving.
+const VIEW_EVERY: Duration = Duration::from_millis(250);
+/// The env the live view shows.
+const VIEW_ENV: usize = 0;
 
 struct Links {
     session: Session,
     exp: Vec<Arc<Publisher<'static>>>,
     dq: Vec<Arc<Publisher<'static>>>,
     status: Arc<Publisher<'static>>,
+    /// Put on only while a subscriber matches (someone watches).
+    view: Publisher<'static>,
     weights: MessageQueue<Weights>,
     learner: MessageQueue<LearnerStatus>,
     _alive: LivelinessToken,
@@ -70,6 +76,7 @@ impl Links {
         // Reliable: the status carries the finished episodes' reports, which the learner logs.
         let status =
             Arc::new(atoc_proto::reliable_publisher(&session, &keys::actor_status(run, id)).await?);
+        let view = atoc_proto::view_publisher(&session, &keys::view(run, id)).await?;
         // Drop-oldest queues: only the newest weights and status matter, and a blocking queue here
         // could close a cycle (actor blocked putting experience, learner blocked putting weights).
         let weights = MessageQueue::subscribe_latest(&session, &keys::weights_all(run), 4).await?;
@@ -81,6 +88,7 @@ impl Links {
             exp,
             dq,
             status,
+            view,
             weights,
             learner,
             _alive: alive,
@@ -97,6 +105,7 @@ struct Actor {
     last_status: Instant,
     /// Seen between steps and also while a put is blocked (a congested or cut link).
     stop: Arc<AtomicBool>,
+    last_view: Instant,
 }
 
 /// Runs an actor until `stop` is set.
@@ -130,6 +139,7 @@ impl Actor {
             core,
             last_status: Instant::now() - STATUS_EVERY,
             stop,
+            last_view: Instant::now(),
         })
     }
 
@@ -173,6 +183,23 @@ impl Actor {
         }
         if self.last_status.elapsed() >= STATUS_EVERY {
             self.publish_status()?;
+        }
+        if self.last_view.elapsed() >= VIEW_EVERY {
+            self.publish_view()?;
+        }
+        Ok(())
+    }
+
+    /// A live-view frame, only while a subscriber matches the view key: a run that nobody
+    /// watches makes and sends none.
+    fn publish_view(&mut self) -> Result<()> {
+        self.last_view = Instant::now();
+        if !self.rt.block_on(atoc_proto::watched(&self.links.view))? {
+            return Ok(());
+        }
+        if let Some(frame) = self.core.view_frame(VIEW_ENV) {
+            self.rt
+                .block_on(atoc_proto::put_message(&self.links.view, &frame))?;
         }
         Ok(())
     }

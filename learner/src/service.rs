@@ -151,6 +151,8 @@ struct Learner {
     episodes_seen: BTreeMap<String, u64>,
     /// Seen between loop turns and also while a weights put is blocked.
     stop: Arc<AtomicBool>,
+    /// The last metrics interval's losses, repeated in every status until the next interval.
+    losses: BTreeMap<String, f64>,
 }
 
 /// Runs the learner until `stop` is set or its budget is spent; always leaves a checkpoint.
@@ -219,6 +221,7 @@ impl Learner {
             last_checkpoint: now,
             episodes_seen: BTreeMap::new(),
             stop,
+            losses: BTreeMap::new(),
         })
     }
 
@@ -392,6 +395,7 @@ impl Learner {
         let (iv, secs) = (self.core.interval(), self.timing.secs());
         st.updates_per_s = iv.updates as f64 / secs;
         st.steps_per_s = iv.env_steps as f64 / secs;
+        st.losses = self.losses.clone();
         st
     }
 
@@ -411,7 +415,7 @@ impl Learner {
         let secs = timing.secs();
         let n = iv.team_updates.max(1) as f64;
         let c = self.core.counters();
-        self.metrics.write(&IntervalLine {
+        let line = IntervalLine {
             kind: "interval",
             time_s: self.started.elapsed().as_secs_f64(),
             updates: c.updates,
@@ -428,7 +432,17 @@ impl Learner {
             policy_lag: iv.lag_sum / iv.lag_n.max(1) as f64,
             rejected,
             overhead_share: overhead_share(secs, timing.update_time, timing.idle_time),
-        })?;
+        };
+        self.metrics.write(&line)?;
+        self.losses = [
+            ("critic_loss", line.critic_loss),
+            ("actor_loss", line.actor_loss),
+            ("q_mean", line.q_mean),
+            ("attention_loss", line.attention_loss),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| Some((k.to_owned(), v.filter(|v| v.is_finite())?)))
+        .collect();
         Ok(())
     }
 

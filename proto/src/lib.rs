@@ -13,6 +13,7 @@ mod session;
 mod status;
 mod transport;
 mod validate;
+mod view;
 mod weights;
 
 pub use array::{F32Array, f32_le};
@@ -28,9 +29,10 @@ pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
     LatestBytes, MessageQueue, Received, STOP_GRACE, alive_actors, declare_alive, fetch_latest,
     put_and_store, put_message, put_message_to, put_unless_stopped, reliable_publisher,
-    serve_latest, status_publisher, store_latest, wait_for_subscribers,
+    serve_latest, status_publisher, store_latest, view_publisher, wait_for_subscribers, watched,
 };
 pub use validate::{validate_label, validate_name};
+pub use view::{ViewFrame, ViewTeam};
 pub use weights::{NamedTensor, Weights};
 
 /// The Zenoh crate this protocol is built on, so callers use the same version.
