@@ -351,7 +351,9 @@ fn view_frame_rules() {
     let mut no_p = view_frame("a0", 5);
     no_p.teams[0].attention = atoc_proto::F32Array::vector(vec![]);
     no_p.validate().unwrap();
-    let cases: [(fn(&mut ViewFrame), &str, &str); 9] = [
+    // (how to spoil the frame, the expected reason, the field the error must name)
+    type Case = (fn(&mut ViewFrame), &'static str, &'static str);
+    let cases: [Case; 9] = [
         (
             |m| m.teams[0].attention.data[2] = 1.5,
             "invalid",

@@ -171,18 +171,63 @@ fn page_socket(port: u16, url: &str, limit: Duration) -> Result<String> {
     }
 }
 
-/// The body of `GET path` on 127.0.0.1:`port` (HTTP/1.0: the server closes when done).
+/// The body of `GET path` on 127.0.0.1:`port`. HTTP/1.1 with `Connection: close`, read up to its
+/// `Content-Length`: Chromium's DevTools server answers nothing to HTTP/1.0 and keeps the
+/// connection open after its answer.
 pub fn http_get(port: u16, path: &str) -> Result<String> {
     let mut s = TcpStream::connect(("127.0.0.1", port))?;
     s.set_read_timeout(Some(Duration::from_secs(5)))?;
-    write!(s, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1:{port}\r\n\r\n")?;
-    let mut text = String::new();
-    s.read_to_string(&mut text)?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n\r\n"
+    )?;
+    let mut raw = Vec::new();
+    let mut buf = [0u8; 16 * 1024];
+    loop {
+        let n = s.read(&mut buf)?;
+        raw.extend_from_slice(&buf[..n]);
+        if n == 0 || response_complete(&raw) {
+            break;
+        }
+    }
+    let text = String::from_utf8_lossy(&raw);
     let (head, body) = text
         .split_once("\r\n\r\n")
         .ok_or_else(|| anyhow!("GET {path}: no header end in {text:?}"))?;
     if !head.starts_with("HTTP/1.1 200") && !head.starts_with("HTTP/1.0 200") {
         bail!("GET {path}: {}", head.lines().next().unwrap_or(head));
     }
+    if head
+        .to_ascii_lowercase()
+        .contains("transfer-encoding: chunked")
+    {
+        return dechunk(body).ok_or_else(|| anyhow!("GET {path}: bad chunked body {body:?}"));
+    }
     Ok(body.to_owned())
+}
+
+/// The body of a chunked response (hyper answers HTTP/1.1 so when it streams).
+fn dechunk(mut rest: &str) -> Option<String> {
+    let mut out = String::new();
+    loop {
+        let (size, tail) = rest.split_once("\r\n")?;
+        let size = usize::from_str_radix(size.split(';').next()?.trim(), 16).ok()?;
+        if size == 0 {
+            return Some(out);
+        }
+        out.push_str(tail.get(..size)?);
+        rest = tail.get(size..)?.strip_prefix("\r\n")?;
+    }
+}
+
+/// Whether `raw` holds a whole response: its headers and `Content-Length` bytes of body.
+fn response_complete(raw: &[u8]) -> bool {
+    let Some(end) = raw.windows(4).position(|w| w == b"\r\n\r\n") else {
+        return false;
+    };
+    let head = String::from_utf8_lossy(&raw[..end]).to_ascii_lowercase();
+    head.lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .is_some_and(|len| raw.len() >= end + 4 + len)
 }

@@ -45,13 +45,25 @@ fn watch_page_draws_the_live_run_and_frames_stop_when_the_watcher_goes() {
         run.dir.path(),
     );
     let logs = [&learner, &a0, &watch];
+    // The page is opened only once the server answers: Chromium would otherwise show its own
+    // error page, whose URL is not the one asked for.
+    let t0 = Instant::now();
+    while http_get(port, "/state").is_err() {
+        assert!(
+            t0.elapsed() < LONG,
+            "atoc watch did not serve {http} within {LONG:?}; logs: {:?}",
+            logs.iter().map(|l| l.log_tail()).collect::<Vec<_>>()
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
     let mut page = Browser::open(&format!("http://{http}/"), 1240, 1000).unwrap();
     let drawn = page.eval_until("JSON.stringify(window.atocWatch)", LONG, |v| {
         let s = state(v);
         s["agentsDrawn"] == AGENTS
             && s["frames"].as_u64() >= Some(5)
             && s["curvePoints"].as_u64() >= Some(4)
-            && has_curve(&s, "critic_loss")
+            // Episode curves from the actors' reports, loss curves from the learner's status.
+            && ["return", "comm_rate", "critic_loss"].iter().all(|c| has_curve(&s, c))
     });
     let drawn = state(&drawn.unwrap_or_else(|last| {
         panic!(
@@ -59,10 +71,7 @@ fn watch_page_draws_the_live_run_and_frames_stop_when_the_watcher_goes() {
             tails(&logs)
         )
     }));
-    // Episode curves from the actors' reports, loss curves from the learner's status.
-    for curve in ["return", "comm_rate", "critic_loss"] {
-        assert!(has_curve(&drawn, curve), "no {curve} curve: {drawn}");
-    }
+    assert!(has_curve(&drawn, "return"), "no return curve: {drawn}");
     let shot = match std::env::var_os("ATOC_WRITE_SCREENSHOT") {
         Some(_) => repo().join("docs/img/watch.png"),
         None => run.dir.path().join("watch.png"),

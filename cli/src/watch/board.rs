@@ -107,6 +107,8 @@ impl Board {
         }
     }
 
+    /// Frames accepted so far (the tests read it; the page gets it through `state`).
+    #[cfg(test)]
     pub fn frames(&self) -> u64 {
         self.frames
     }
