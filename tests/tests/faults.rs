@@ -243,8 +243,14 @@ fn a_learner_killed_three_times_resumes_and_the_same_actors_train_on() {
             "round {round}: {lost} updates lost, bound {bound}"
         );
         if round > 1 {
+            // The log reaches the file a little after the first status does: poll for it.
+            let said = |l: &Proc| read(&l.log).contains("resuming from the older checkpoint");
+            let t0 = Instant::now();
+            while !said(&learner) && t0.elapsed() < Duration::from_secs(20) {
+                std::thread::sleep(Duration::from_millis(200));
+            }
             assert!(
-                read(&learner.log).contains("resuming from the older checkpoint"),
+                said(&learner),
                 "round {round}: the fallback is said\n{}",
                 learner.log_tail()
             );
