@@ -3,7 +3,7 @@
 //! with every exit that follows a short run and starts over once an actor has run for a stable
 //! period, so a crash loop costs little CPU and a rare crash is repaired at once.
 
-use std::fs::OpenOptions;
+use std::fs::{File, OpenOptions};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -150,6 +150,11 @@ fn spawn_appending(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
         .append(true)
         .open(log)
         .with_context(|| format!("opening {}", log.display()))?;
+    spawn_into(exe, args, out)
+}
+
+/// Starts `exe args` with no stdin and both stdout and stderr going to `out`.
+pub(crate) fn spawn_into(exe: &Path, args: &[String], out: File) -> Result<Child> {
     Command::new(exe)
         .args(args)
         .stdin(Stdio::null())
