@@ -106,6 +106,8 @@ struct Actor {
     /// Seen between steps and also while a put is blocked (a congested or cut link).
     stop: Arc<AtomicBool>,
     last_view: Instant,
+    /// Weights sets refused so far (from a non-learner, or mismatched).
+    refused_weights: u64,
 }
 
 /// Runs an actor until `stop` is set.
@@ -140,6 +142,7 @@ impl Actor {
             last_status: Instant::now() - STATUS_EVERY,
             stop,
             last_view: Instant::now(),
+            refused_weights: 0,
         })
     }
 
@@ -162,7 +165,11 @@ impl Actor {
 
     fn apply_weights(&mut self, w: Weights) {
         if let Err(why) = self.core.apply_weights(w) {
-            tracing::warn!("ignoring {why}");
+            self.refused_weights += 1;
+            // The 1st, 2nd, 4th... only: a flood of bad weights cannot flood the log.
+            if self.refused_weights.is_power_of_two() {
+                tracing::warn!(count = self.refused_weights, "ignoring {why}");
+            }
         }
     }
 
@@ -233,6 +240,7 @@ impl Actor {
 impl Drop for Actor {
     fn drop(&mut self) {
         let session = &self.links.session;
-        let _ = self.rt.block_on(async { session.close().await });
+        self.rt
+            .block_on(atoc_proto::close_within(session, atoc_proto::STOP_GRACE));
     }
 }

@@ -178,6 +178,7 @@ impl RunConfig {
                 name: t.name.clone(),
                 n_agents: t.n_agents,
                 model: self.net.model(t.obs_dim, t.act_dim),
+                max_group: self.actor.max_collaborators + 1,
             })
             .collect())
     }

@@ -181,12 +181,15 @@ fn core(critic: CriticKind, method: Method) -> LearnerCore {
         warmup_episodes: 0,
         updates_per_step: 1.0,
         slack_steps: 1,
+        overshoot_steps: 2,
         ..LearnerSettings::default()
     };
     let team = TeamSpec {
         name: TEAM.into(),
         n_agents: N as usize,
         model,
+        // m = 1: a generated group of all three agents is one too large.
+        max_group: 2,
     };
     LearnerCore::new(RUN, method, vec![team], settings, 7)
 }

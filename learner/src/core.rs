@@ -26,6 +26,8 @@ pub struct TeamSpec {
     pub name: String,
     pub n_agents: usize,
     pub model: ModelConfig,
+    /// Members a communication group has at most: an initiator and its `m` collaborators.
+    pub max_group: usize,
 }
 
 /// The team whose stream paces the run: env steps, episodes and sequence numbers are counted on
@@ -241,6 +243,11 @@ impl LearnerCore {
             .inspect_err(|r| self.count_reject(r))
     }
 
+    /// Messages refused so far for `reason` (a `Reject::reason()` or a roll-back reason).
+    pub fn rejected(&self, reason: &str) -> u64 {
+        self.rejected.get(reason).copied().unwrap_or(0)
+    }
+
     fn count_reject(&mut self, r: &Reject) {
         *self.rejected.entry(r.reason().to_string()).or_default() += 1;
     }
@@ -260,19 +267,32 @@ impl LearnerCore {
         let spec = &self.teams[ti];
         let steps = ingest::joint_steps(
             m,
-            spec.n_agents,
-            spec.model.obs_dim,
-            spec.model.act_dim,
-            spec.model.critic_slots(),
+            ingest::Fit {
+                n_agents: spec.n_agents,
+                obs_dim: spec.model.obs_dim,
+                act_dim: spec.model.act_dim,
+                slots: spec.model.critic_slots(),
+                max_group: spec.max_group,
+            },
         )?;
         let n_steps = steps.len() as u64;
+        let paced = ti == PACE_TEAM;
+        if paced
+            && !self.limiter.takes(
+                self.counters.env_steps,
+                n_steps,
+                self.counters.updates,
+                self.settings.overshoot_steps,
+            )
+        {
+            return Err(Reject::OverLimit);
+        }
         self.interval.agent_steps += n_steps * spec.n_agents as u64;
         for s in steps {
             self.replays[ti].push(s);
         }
         self.interval.lag_sum += self.counters.version.saturating_sub(m.policy_version) as f64;
         self.interval.lag_n += 1;
-        let paced = ti == PACE_TEAM;
         self.senders.record(&actor, m.seq, n_steps, paced);
         if paced {
             self.counters.env_steps += n_steps;
@@ -483,6 +503,7 @@ mod tests {
     const N: usize = 3;
     const OBS: usize = 4;
     const THOUGHT: usize = 8;
+    const MAX_GROUP: usize = 2;
 
     fn model() -> ModelConfig {
         ModelConfig {
@@ -518,6 +539,7 @@ mod tests {
             name: "agents".into(),
             n_agents: N,
             model: model(),
+            max_group: MAX_GROUP,
         };
         LearnerCore::new("r", Method::Atoc, vec![team], settings, 3)
     }
@@ -758,6 +780,51 @@ mod tests {
         );
         assert_eq!(c.status(BTreeMap::new()).rejected["extreme_value"], 5);
         assert_eq!(c.counters().env_steps, 2, "only the clean batch counted");
+    }
+
+    #[test]
+    fn a_flood_past_the_allowance_is_refused_so_the_paced_actor_is_never_owed_much() {
+        let mut c = core(1);
+        c.settings.overshoot_steps = 20;
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 0, 5, true))
+            .unwrap();
+        // Warm-up ended at 5 steps: 5 + 0 updates + 5 slack allowed, 20 more taken.
+        let mut taken = 0;
+        for seq in 0..1_000 {
+            if c.ingest_experience(&exp_key("flood"), &batch("flood", seq, 5, false))
+                .is_ok()
+            {
+                taken += 1;
+            }
+        }
+        let st = c.status(BTreeMap::new());
+        assert_eq!(
+            taken, 5,
+            "the allowance (10) plus the overshoot (20) holds 25 steps past warm-up"
+        );
+        assert_eq!(st.rejected["over_limit"], 995);
+        assert_eq!(st.env_steps, 30);
+        // The learner works off what it took, and the paced actor may step again.
+        let updates = run_all(&mut c).len();
+        assert_eq!(updates, 25);
+        let st = c.status(BTreeMap::new());
+        assert!(st.env_steps < st.allowed_steps, "{st:?}");
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 5, false))
+            .unwrap();
+    }
+
+    #[test]
+    fn groups_larger_than_the_runs_m_plus_one_are_refused() {
+        let mut c = core(1);
+        let mut b = batch("a0", 0, 2, true);
+        b.steps[1].groups = vec![atoc_proto::Group {
+            initiator: 0,
+            members: vec![0, 1, 2],
+        }];
+        let r = c.ingest_experience(&exp_key("a0"), &b).unwrap_err();
+        assert_eq!(r.reason(), "group_size", "{r}");
+        b.steps[1].groups[0].members.pop();
+        c.ingest_experience(&exp_key("a0"), &b).unwrap();
     }
 
     #[test]

@@ -20,6 +20,10 @@ pub enum Reject {
     Backlog,
     #[error("value outside its bound: {0}")]
     Extreme(String),
+    #[error("group too large: {0}")]
+    GroupSize(String),
+    #[error("the limiter's allowance and overshoot are used up: batch refused")]
+    OverLimit,
 }
 
 impl Reject {
@@ -30,6 +34,8 @@ impl Reject {
             Reject::Shape(_) => "shape_mismatch",
             Reject::Backlog => "delta_q_backlog",
             Reject::Extreme(_) => "extreme_value",
+            Reject::GroupSize(_) => "group_size",
+            Reject::OverLimit => "over_limit",
         }
     }
 }
@@ -74,15 +80,26 @@ pub fn stream_of(key: &str, run: &str, msg_actor: &str) -> Result<(String, Strin
     Ok((k.team.to_string(), k.actor.to_string()))
 }
 
-/// The batch's steps as replay entries, if they fit the team: its sizes, and `slots` neighbour
-/// slots per agent when the team's critic reads neighbours (0: any sent are dropped).
-pub fn joint_steps(
-    b: &ExperienceBatch,
-    n_agents: usize,
-    obs_dim: usize,
-    act_dim: usize,
-    slots: usize,
-) -> Result<Vec<JointStep>, Reject> {
+/// What a team's batches must fit: its sizes, the neighbour slots its critic reads (0: any sent
+/// are dropped) and the largest group the run forms (an initiator and its `m` collaborators).
+#[derive(Debug, Clone, Copy)]
+pub struct Fit {
+    pub n_agents: usize,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub slots: usize,
+    pub max_group: usize,
+}
+
+/// The batch's steps as replay entries, if they fit the team.
+pub fn joint_steps(b: &ExperienceBatch, fit: Fit) -> Result<Vec<JointStep>, Reject> {
+    let Fit {
+        n_agents,
+        obs_dim,
+        act_dim,
+        slots,
+        max_group,
+    } = fit;
     let got = (b.n_agents as usize, b.obs_dim as usize, b.act_dim as usize);
     if got != (n_agents, obs_dim, act_dim) {
         return Err(Reject::Shape(format!(
@@ -100,6 +117,18 @@ pub fn joint_steps(
             "batch from {} has {} neighbour slots per agent, the team's critic reads {slots}",
             b.actor,
             s.neighbour_slots(b.n_agents)
+        )));
+    }
+    if let Some(g) = b
+        .steps
+        .iter()
+        .flat_map(|s| &s.groups)
+        .find(|g| g.members.len() > max_group)
+    {
+        return Err(Reject::GroupSize(format!(
+            "batch from {} has a group of {} members, this run's groups have at most {max_group}",
+            b.actor,
+            g.members.len()
         )));
     }
     for s in &b.steps {

@@ -49,6 +49,14 @@ impl Limiter {
         }
     }
 
+    /// Whether the learner takes a batch of `steps` env steps when `collected` have arrived:
+    /// always in warm-up, afterwards while the total stays within `allowed_steps + overshoot`.
+    /// Refusing what lies beyond is what keeps a sender that ignores the pace (a flood) from
+    /// running up a debt of updates that every paced actor would then wait on.
+    pub fn takes(&self, collected: u64, steps: u64, updates: u64, overshoot: u64) -> bool {
+        collected.saturating_add(steps) <= self.allowed_steps(updates).saturating_add(overshoot)
+    }
+
     /// Env steps the actors may have delivered in total by now; unbounded during warm-up.
     pub fn allowed_steps(&self, updates: u64) -> u64 {
         match self.warmup_end {
@@ -83,5 +91,22 @@ mod tests {
         assert!(!l.may_update(1600, 50));
         // 50 updates at 0.5 updates/step pay for 100 steps after warm-up, plus the slack.
         assert_eq!(l.allowed_steps(50), 1500 + 100 + 10);
+    }
+
+    #[test]
+    fn batches_past_the_allowance_and_its_overshoot_are_not_taken() {
+        let mut l = Limiter::new(1.0, 10);
+        assert!(
+            l.takes(u64::MAX - 5, 1_000, 0, 7),
+            "warm-up takes everything"
+        );
+        l.end_warmup(100);
+        // 100 + 0 updates + 10 slack = 110 allowed, + 5 overshoot.
+        assert!(l.takes(110, 5, 0, 5));
+        assert!(!l.takes(110, 6, 0, 5));
+        assert!(
+            l.takes(110, 6, 1, 5),
+            "one more update pays for one more step"
+        );
     }
 }

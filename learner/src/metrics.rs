@@ -81,6 +81,30 @@ impl MetricsLog {
         })
     }
 
+    /// Episode lines per team already in the log at `path` (none if it does not exist): where a
+    /// resumed run's `episodes_total` carries on, so its curve continues instead of restarting.
+    /// Lines that do not parse (a crash may have cut the last one) are skipped.
+    pub fn episodes_logged(
+        path: &Path,
+    ) -> std::io::Result<std::collections::BTreeMap<String, u64>> {
+        let mut seen = std::collections::BTreeMap::new();
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(seen),
+            Err(e) => return Err(e),
+        };
+        for v in text
+            .lines()
+            .filter(|l| l.contains(r#""kind":"episode""#))
+            .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        {
+            if let Some(team) = v["team"].as_str() {
+                *seen.entry(team.to_string()).or_default() += 1;
+            }
+        }
+        Ok(seen)
+    }
+
     pub fn write<T: Serialize>(&mut self, line: &T) -> std::io::Result<()> {
         serde_json::to_writer(&mut self.out, line)?;
         self.out.write_all(b"\n")?;
@@ -126,5 +150,17 @@ mod tests {
         assert_eq!(lines[0]["return"], -12.5);
         assert_eq!(lines[0]["metrics"]["collisions"], 3.0);
         assert_eq!(lines[1]["kind"], "interval");
+        std::fs::write(&p, format!("{text}{{\"kind\":\"episode\",\"team\":\"ag")).unwrap();
+        let seen = MetricsLog::episodes_logged(&p).unwrap();
+        assert_eq!(
+            seen,
+            [("agents".to_string(), 1)].into(),
+            "the cut line is skipped"
+        );
+        assert!(
+            MetricsLog::episodes_logged(&dir.path().join("none"))
+                .unwrap()
+                .is_empty()
+        );
     }
 }

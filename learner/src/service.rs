@@ -56,6 +56,8 @@ const SMALL_QUEUE: usize = 64;
 /// Experience batches taken per loop turn, so updates keep flowing under a flood of data.
 const INGEST_PER_TURN: usize = 64;
 const STATUS_EVERY: Duration = Duration::from_millis(50);
+/// How long a learner that reached its budget still waits for the actors' last episode reports.
+const REPORT_WAIT: Duration = Duration::from_millis(2500);
 
 struct Links {
     session: Session,
@@ -205,7 +207,10 @@ impl Learner {
             tracing::info!(checkpoint = %dir.display(), updates = s.updates, "resumed");
         }
         let links = rt.block_on(Links::open(&cfg))?;
-        let metrics = MetricsLog::open(&cfg.run_dir.join("metrics.jsonl"))?;
+        let metrics_path = cfg.run_dir.join("metrics.jsonl");
+        let episodes_seen = MetricsLog::episodes_logged(&metrics_path)
+            .with_context(|| format!("reading {}", metrics_path.display()))?;
+        let metrics = MetricsLog::open(&metrics_path)?;
         let now = Instant::now();
         Ok(Self {
             cfg,
@@ -219,7 +224,7 @@ impl Learner {
             updates_at_publish: 0,
             last_status: now,
             last_checkpoint: now,
-            episodes_seen: BTreeMap::new(),
+            episodes_seen,
             stop,
             losses: BTreeMap::new(),
         })
@@ -233,6 +238,7 @@ impl Learner {
                 return Ok("stopped by signal".into());
             }
             if let Some(reason) = self.budget_spent() {
+                self.log_last_reports(stop)?;
                 return Ok(reason);
             }
             let idle = self.ingest()?;
@@ -244,6 +250,25 @@ impl Learner {
                 self.timing.idle_time += t.elapsed();
             }
         }
+    }
+
+    /// Actors report an episode in their next status (every second), after its last batch: at
+    /// the budget, waits up to `REPORT_WAIT` for the reports of the episodes counted, so the
+    /// metrics hold the run's last episodes too.
+    fn log_last_reports(&mut self, stop: &AtomicBool) -> Result<()> {
+        let deadline = Instant::now() + REPORT_WAIT;
+        let pace = self.cfg.teams[crate::core::PACE_TEAM].name.clone();
+        while Instant::now() < deadline && !stop.load(Ordering::Relaxed) {
+            let logged = self.episodes_seen.get(&pace).copied().unwrap_or(0);
+            if logged >= self.core.counters().episodes {
+                break;
+            }
+            for m in self.links.actor_status.drain(SMALL_QUEUE) {
+                self.log_episodes(m)?;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        Ok(())
     }
 
     fn budget_spent(&self) -> Option<String> {
@@ -269,12 +294,12 @@ impl Learner {
         let idle = exp.is_empty() && dq.is_empty() && status.is_empty();
         for m in exp {
             if let Err(r) = self.core.ingest_experience(&m.key, &m.msg) {
-                tracing::warn!("rejected experience: {r}");
+                log_refusal("experience", &r, self.core.rejected(r.reason()));
             }
         }
         for m in dq {
             if let Err(r) = self.core.ingest_delta_q(&m.key, m.msg) {
-                tracing::warn!("rejected ΔQ: {r}");
+                log_refusal("ΔQ", &r, self.core.rejected(r.reason()));
             }
         }
         for m in status {
@@ -471,6 +496,15 @@ fn overhead_share(secs: f64, update: Duration, idle: Duration) -> f64 {
 impl Drop for Learner {
     fn drop(&mut self) {
         let session = &self.links.session;
-        let _ = self.rt.block_on(async { session.close().await });
+        self.rt
+            .block_on(atoc_proto::close_within(session, atoc_proto::STOP_GRACE));
+    }
+}
+
+/// Logs the 1st, 2nd, 4th, 8th... refusal of each reason (as the transport does for what fails to
+/// decode): a flood of refused messages is counted in the status but cannot flood the log.
+fn log_refusal(what: &str, r: &crate::ingest::Reject, count: u64) {
+    if count.is_power_of_two() {
+        tracing::warn!(reason = r.reason(), count, "rejected {what}: {r}");
     }
 }

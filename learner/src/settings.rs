@@ -20,6 +20,11 @@ pub struct LearnerSettings {
     pub updates_per_step: f64,
     /// Env steps actors may run ahead of the ratio before they wait.
     pub slack_steps: u64,
+    /// Env steps past what the limiter allows (`slack_steps` included) that the learner still
+    /// takes; a batch beyond is refused as `over_limit`. Actors that pace themselves overshoot by
+    /// at most about one chunk per env each; a sender that ignores the pace (a flood) is held here,
+    /// so the updates the learner owes stay bounded and paced actors never wait long.
+    pub overshoot_steps: u64,
     /// Publish weights after this many updates, or after `publish_every_s`, whichever is first.
     pub publish_every_updates: u64,
     pub publish_every_s: f64,
@@ -40,6 +45,7 @@ impl Default for LearnerSettings {
             warmup_episodes: 30,
             updates_per_step: 1.0,
             slack_steps: 200,
+            overshoot_steps: 1000,
             publish_every_updates: 50,
             publish_every_s: 1.0,
             checkpoint_every_s: 300.0,

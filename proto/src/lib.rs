@@ -23,7 +23,8 @@ pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
 pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
 pub use secrecy::{ExposeSecret, SecretString};
 pub use session::{
-    BLOCK_WAIT_BEFORE_CLOSE_US, Mode, PEER_DEFAULT_LISTEN, SessionOptions, open_session,
+    BLOCK_WAIT_BEFORE_CLOSE_US, Mode, PEER_DEFAULT_LISTEN, SessionOptions, close_within,
+    open_session,
 };
 pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{

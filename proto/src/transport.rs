@@ -150,41 +150,65 @@ pub fn put_unless_stopped<M: Message>(
     if let Some(latest) = latest {
         *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes.clone());
     }
-    let (tx, rx) = std::sync::mpsc::sync_channel(1);
     let p = Arc::clone(publisher);
-    std::thread::Builder::new()
+    let what = || format!("put {} on {}", M::NAME, publisher.key_expr());
+    match unless_stopped(move || p.put(bytes).wait(), stop, STOP_GRACE) {
+        Finished::Done(res) => res
+            .map(|()| Some(len))
+            .map_err(|e| ProtoError::zenoh(what(), e)),
+        Finished::Abandoned => {
+            tracing::warn!(
+                key = %publisher.key_expr(),
+                "stopping while a put of {} is blocked: it is abandoned",
+                M::NAME
+            );
+            Ok(None)
+        }
+        Finished::Lost => Err(ProtoError::zenoh(
+            what(),
+            "the put thread ended without a result",
+        )),
+    }
+}
+
+/// How a job run by [`unless_stopped`] ended.
+#[derive(Debug, PartialEq)]
+pub enum Finished<T> {
+    Done(T),
+    /// A stop was asked for and the job had not finished `grace` later: it was left running.
+    Abandoned,
+    /// The job's thread could not start or ended without a result (it panicked).
+    Lost,
+}
+
+/// Runs `job` on a thread of its own and waits for it, unless `stop` is set and the job is still
+/// running `grace` after this noticed: then it returns and leaves the job to finish or block on.
+pub fn unless_stopped<T: Send + 'static>(
+    job: impl FnOnce() -> T + Send + 'static,
+    stop: &AtomicBool,
+    grace: Duration,
+) -> Finished<T> {
+    let (tx, rx) = std::sync::mpsc::sync_channel(1);
+    let started = std::thread::Builder::new()
         .name("put".into())
         .spawn(move || {
             // The receiver is gone only if the caller stopped waiting: nothing to report to.
-            let _ = tx.send(p.put(bytes).wait());
-        })
-        .map_err(|e| ProtoError::zenoh(format!("put {}: starting its thread", M::NAME), e))?;
+            let _ = tx.send(job());
+        });
+    if started.is_err() {
+        return Finished::Lost;
+    }
     let mut stop_seen: Option<Instant> = None;
     loop {
         match rx.recv_timeout(Duration::from_millis(20)) {
-            Ok(res) => {
-                res.map_err(|e| {
-                    ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
-                })?;
-                return Ok(Some(len));
-            }
-            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                return Err(ProtoError::zenoh(
-                    format!("put {} on {}", M::NAME, publisher.key_expr()),
-                    "the put thread ended without a result",
-                ));
-            }
+            Ok(res) => return Finished::Done(res),
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => return Finished::Lost,
             Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
         }
         if stop.load(Ordering::Relaxed) {
             let since = *stop_seen.get_or_insert_with(Instant::now);
-            if since.elapsed() >= STOP_GRACE {
-                tracing::warn!(
-                    key = %publisher.key_expr(),
-                    "stopping while a put of {} is blocked: it is abandoned",
-                    M::NAME
-                );
-                return Ok(None);
+            if since.elapsed() >= grace {
+                return Finished::Abandoned;
             }
         }
     }
@@ -540,4 +564,39 @@ fn parse_key(key: &str) -> Result<KeyExpr<'static>, ProtoError> {
         key: key.to_owned(),
         detail: e.to_string(),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_blocked_job_is_abandoned_one_grace_after_a_stop_and_a_quick_one_finishes() {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (setter, flag) = (Arc::clone(&stop), Arc::clone(&stop));
+        std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(300));
+            setter.store(true, Ordering::Relaxed);
+        });
+        let t = Instant::now();
+        // Blocks for good, as a put to a cut link does.
+        let r = unless_stopped(
+            || std::thread::sleep(Duration::from_secs(3600)),
+            &flag,
+            Duration::from_millis(200),
+        );
+        assert_eq!(r, Finished::Abandoned);
+        let took = t.elapsed();
+        assert!(
+            (Duration::from_millis(500)..Duration::from_secs(5)).contains(&took),
+            "stop at 0.3 s + grace 0.2 s, returned after {took:?}"
+        );
+        // Once stopped, a job that finishes within the grace still reports its result.
+        let r = unless_stopped(|| 7, &flag, Duration::from_millis(200));
+        assert_eq!(r, Finished::Done(7));
+        assert_eq!(
+            unless_stopped(|| panic!("job dies"), &AtomicBool::new(false), STOP_GRACE),
+            Finished::<()>::Lost
+        );
+    }
 }

@@ -14,6 +14,9 @@ use std::time::{Duration, Instant};
 
 use atoc_proto::{ActorStatus, LearnerStatus, MessageQueue, SessionOptions, Weights, keys};
 
+/// Messages of each kind a [`Watch`] holds between polls.
+const WATCH_QUEUE: usize = 1024;
+
 /// How long a test waits for training to reach a stage before it fails.
 pub const LONG: Duration = Duration::from_secs(240);
 
@@ -24,8 +27,9 @@ pub fn serial() -> MutexGuard<'static, ()> {
 }
 
 /// Path of the `atoc` binary, built (once per test process) in this test's own profile and target
-/// dir; or `$ATOC_BIN` when set (a binary `cargo build --workspace` made: building `-p atoc-cli`
-/// resolves other dependency features and recompiles burn and zenoh once per target dir).
+/// dir; or `$ATOC_BIN` when set. The build names the whole workspace's bins and tests, as
+/// `cargo test --workspace` does: `-p atoc-cli`, or bins alone, resolve other dependency features
+/// (no dev-dependencies) and would compile burn and zenoh a second time.
 pub fn atoc_bin() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
@@ -41,7 +45,7 @@ pub fn atoc_bin() -> PathBuf {
             .expect("target/<profile>/deps/<test>");
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         let mut cmd = Command::new(cargo);
-        cmd.args(["build", "-q", "-p", "atoc-cli", "--bin", "atoc"]);
+        cmd.args(["build", "-q", "--workspace", "--bins", "--tests"]);
         if profile_dir.file_name().is_some_and(|n| n == "release") {
             cmd.arg("--release");
         }
@@ -285,27 +289,20 @@ impl Watch {
         session: atoc_proto::zenoh::Session,
         run: &str,
     ) -> Watch {
-        let learner = rt
-            .block_on(MessageQueue::subscribe(
-                &session,
-                &keys::learner_status(run),
-                256,
-            ))
-            .unwrap();
-        let actors = rt
-            .block_on(MessageQueue::subscribe(
-                &session,
-                &keys::actor_status_all(run),
-                256,
-            ))
-            .unwrap();
-        let weights = rt
-            .block_on(MessageQueue::subscribe(
-                &session,
-                &keys::weights_all(run),
-                64,
-            ))
-            .unwrap();
+        // Drop-oldest queues, deep enough that a test polling every few seconds misses nothing:
+        // a blocking queue left undrained (while a test floods, or waits on a query) would stop
+        // this session reading its links, and so the replies it waits for.
+        fn queue<M: atoc_proto::Message + Send + 'static>(
+            rt: &tokio::runtime::Runtime,
+            session: &atoc_proto::zenoh::Session,
+            key: String,
+        ) -> MessageQueue<M> {
+            rt.block_on(MessageQueue::subscribe_latest(session, &key, WATCH_QUEUE))
+                .unwrap()
+        }
+        let learner = queue(&rt, &session, keys::learner_status(run));
+        let actors = queue(&rt, &session, keys::actor_status_all(run));
+        let weights = queue(&rt, &session, keys::weights_all(run));
         Watch {
             rt,
             session,
@@ -320,13 +317,13 @@ impl Watch {
     }
 
     fn poll(&mut self) {
-        if let Some(s) = self.learner.drain(256).pop() {
+        if let Some(s) = self.learner.drain(WATCH_QUEUE).pop() {
             self.last_learner = Some(s.msg);
         }
-        for a in self.actors.drain(256) {
+        for a in self.actors.drain(WATCH_QUEUE) {
             self.last_actor.insert(a.msg.actor.clone(), a.msg);
         }
-        for w in self.weights.drain(64) {
+        for w in self.weights.drain(WATCH_QUEUE) {
             self.weights_versions.push(w.msg.version);
             // Keep the first and the latest only: enough to compare, little memory.
             if self.weights_seen.len() == 2 {

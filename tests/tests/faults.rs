@@ -437,5 +437,72 @@ fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
         "the cut actor delivered again {:?} after the link came back",
         t.elapsed()
     );
-    drop(cut);
+    stop_during_a_cut(&ns, cut, false);
+}
+
+/// An actor that does not wait on the learner (a huge slack, a long learner timeout) goes on
+/// putting into a cut link until a put blocks; asked to stop then, it abandons the put.
+#[test]
+fn a_stop_is_honoured_while_a_put_to_a_cut_link_is_blocked() {
+    let _g = serial();
+    let ns = match Netns::create() {
+        Ok(ns) => ns,
+        Err(e) => {
+            eprintln!("SKIPPED: cannot make a network namespace here ({e}); this test did not run");
+            return;
+        }
+    };
+    let mut run = Run::new("faults-blocked-put", "slack_steps = 100000000");
+    run.endpoint = format!("tcp/{}:{}", ns.host_ip, free_port());
+    let learner = run.learner(&[]);
+    let c = run.config.to_str().unwrap().to_string();
+    let mut cmd = Command::new("ip");
+    cmd.args(["netns", "exec", &ns.name]).arg(atoc_bin()).args([
+        "actor",
+        "--config",
+        &c,
+        "--id",
+        "cut",
+        "--connect",
+        &run.endpoint,
+        "--learner-timeout",
+        "600",
+    ]);
+    let cut = Proc::spawn("cut", cmd, run.dir.path());
+    let mut w = Watch::new(&run);
+    w.until(LONG, "training on the actor", &[&learner, &cut], |w| {
+        w.last_learner
+            .as_ref()
+            .is_some_and(|l| l.updates >= 10 && batches(l, "cut") >= 3)
+    });
+    stop_during_a_cut(&ns, cut, true);
+}
+
+/// Cuts the link and asks the actor to stop 3 s into the cut: its last puts (the partial chunks it
+/// flushes on the way out, or a batch it was sending) cannot go anywhere, and the stop must still
+/// be honoured within `STOP_GRACE` for a blocked put, again for the flush, and again for closing
+/// the session. `must_block`: the actor was putting when cut, so a put must have been abandoned.
+fn stop_during_a_cut(ns: &Netns, mut cut: Proc, must_block: bool) {
+    ns.set_link(false);
+    std::thread::sleep(Duration::from_secs(3));
+    let t = Instant::now();
+    cut.signal(Signal::SIGTERM);
+    let status = cut.wait(atoc_proto::STOP_GRACE * 3 + Duration::from_secs(3));
+    let log = read(&cut.log);
+    let abandoned = log.contains("is blocked: it is abandoned");
+    assert!(
+        abandoned || !must_block,
+        "no put was abandoned; the actor's log:\n{}",
+        cut.log_tail()
+    );
+    eprintln!(
+        "stop during a cut: the actor exited ({status}) {:?} after SIGTERM; a blocked put was {}",
+        t.elapsed(),
+        if abandoned {
+            "abandoned"
+        } else {
+            "not seen (the actor was waiting, not putting)"
+        }
+    );
+    ns.set_link(true);
 }

@@ -320,11 +320,11 @@ fn a_hostile_peer_cannot_stop_stall_or_poison_training() {
     assert!(a0.child.try_wait().unwrap().is_none(), "a0 exited");
 }
 
-/// Known failure (docs/reliability.md): the flood's steps count toward the limiter like a real
-/// actor's, so after it the learner owes hundreds of thousands of updates and the real actor
-/// waits until they are done. Training itself goes on; the actor is starved.
+/// A sender that ignores the pace: the learner takes its batches only up to the limiter's
+/// allowance plus `overshoot_steps` and refuses the rest as `over_limit`, so the updates it owes
+/// stay bounded and the real actor delivers again soon after the flood (before the learner
+/// enforced the allowance it owed ~430,000 updates after such a flood and the actor starved).
 #[test]
-#[ignore = "known failure: a flood of valid experience under an invented name starves the real actors through the limiter"]
 fn a_10_s_flood_of_valid_experience_neither_stops_training_nor_starves_the_actors() {
     let _g = serial();
     let run = Run::new("hostile-flood", "");
@@ -364,6 +364,17 @@ fn a_10_s_flood_of_valid_experience_neither_stops_training_nor_starves_the_actor
         p.w.learner().updates
     );
     p.still_trains("a 10 s flood");
+    let over =
+        p.w.learner()
+            .rejected
+            .get("over_limit")
+            .copied()
+            .unwrap_or(0);
+    assert!(
+        over > sent / 2,
+        "most of the {sent} flood batches refused as over_limit, got {over}"
+    );
+    let after = Instant::now();
     let a0_batches = p.w.learner().per_actor.get("a0").map_or(0, |c| c.batches);
     p.w.until(LONG, "a0 to deliver after the flood", &p.logs, |w| {
         w.learner()
@@ -371,6 +382,10 @@ fn a_10_s_flood_of_valid_experience_neither_stops_training_nor_starves_the_actor
             .get("a0")
             .is_some_and(|c| c.batches > a0_batches)
     });
+    eprintln!(
+        "flood: {over} batches refused as over_limit; a0 delivered again {:?} after the flood",
+        after.elapsed()
+    );
     drop(p);
     assert!(a0.child.try_wait().unwrap().is_none(), "a0 exited");
 }
