@@ -87,13 +87,13 @@ impl ActorCore {
             .map(|(i, m)| TeamPolicy {
                 nets: TeamNets::new(m, team_seed(cfg.seed, i), &dev),
                 cfg: m.clone(),
+                method: cfg.method,
                 version: 0,
             })
             .collect();
         let rollout = Rollout::new(
             &cfg.scenario,
             policies,
-            cfg.method,
             true,
             cfg.settings.clone(),
             cfg.seed,

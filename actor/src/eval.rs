@@ -6,7 +6,6 @@ use std::collections::BTreeMap;
 use anyhow::Result;
 use burn::tensor::Device;
 
-use atoc_model::Method;
 use atoc_world::ScenarioConfig;
 
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamPolicy};
@@ -20,12 +19,9 @@ pub struct MetricStats {
 }
 
 /// Plays `episodes` test games and returns each finished episode.
-// The arguments are the independent knobs of a test game; a struct would only rename them.
-#[allow(clippy::too_many_arguments)]
 pub fn play(
     scenario: &ScenarioConfig,
     policies: Vec<TeamPolicy>,
-    method: Method,
     comm: bool,
     mut settings: ActorSettings,
     episodes: usize,
@@ -34,7 +30,7 @@ pub fn play(
 ) -> Result<Vec<FinishedEpisode>> {
     anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
     settings.envs = episodes;
-    let mut r = Rollout::new(scenario, policies, method, comm, settings, seed, dev)?;
+    let mut r = Rollout::new(scenario, policies, comm, settings, seed, dev)?;
     let mut done = Vec::with_capacity(episodes);
     while done.len() < episodes {
         done.extend(r.step(Mode::Eval)?.finished);

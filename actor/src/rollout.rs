@@ -13,11 +13,13 @@ use atoc_world::{EpisodeSummary, ScenarioConfig, VecWorld};
 use crate::noise::OuNoise;
 use crate::settings::ActorSettings;
 
-/// A team's networks as the actor runs them, and the learner version they came from
-/// (0: the actor's own seeded initial networks).
+/// A team's networks as the actor runs them, the method they were trained by, and the learner
+/// version they came from (0: the actor's own seeded initial networks). Each team carries its
+/// own method, so a test game can pit teams trained by different methods against each other.
 pub struct TeamPolicy {
     pub nets: TeamNets,
     pub cfg: ModelConfig,
+    pub method: Method,
     pub version: u64,
 }
 
@@ -71,7 +73,6 @@ pub enum Mode {
 pub struct Rollout {
     pub world: VecWorld,
     pub policies: Vec<TeamPolicy>,
-    method: Method,
     /// `false` runs ATOC without communication (`h̃ = h`), the paper's ablation.
     comm: bool,
     settings: ActorSettings,
@@ -95,7 +96,6 @@ impl Rollout {
     pub fn new(
         scenario: &ScenarioConfig,
         policies: Vec<TeamPolicy>,
-        method: Method,
         comm: bool,
         settings: ActorSettings,
         seed: u64,
@@ -145,7 +145,6 @@ impl Rollout {
             rng: StdRng::seed_from_u64(seed ^ 0x9e37_79b9_7f4a_7c15),
             world,
             policies,
-            method,
             comm,
             settings,
             dev,
@@ -228,14 +227,15 @@ impl Rollout {
         if !self.comm {
             return CommPlan::none();
         }
+        let method = self.policies[team].method;
         let mut groups = Vec::new();
-        if self.method.uses_attention() {
+        if method.uses_attention() {
             if (0..e).any(|env| self.t[env].is_multiple_of(self.settings.comm_period)) {
                 self.regroup(team, h, n, mode);
             }
             groups = self.stacked_groups(team, n);
         }
-        CommPlan::for_method(self.method, &groups, segments(), e * n)
+        CommPlan::for_method(method, &groups, segments(), e * n)
     }
 
     fn regroup(&mut self, team: usize, h: &Tensor<2>, n: usize, mode: Mode) {

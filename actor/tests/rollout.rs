@@ -27,6 +27,7 @@ fn policy(obs_dim: usize, seed: u64) -> TeamPolicy {
     TeamPolicy {
         nets: TeamNets::new(&cfg, seed, &dev),
         cfg,
+        method: Method::Atoc,
         version: 0,
     }
 }
@@ -47,8 +48,10 @@ fn rollout(method: Method) -> Rollout {
     let obs_dim = atoc_world::VecWorld::new(&s, 1, 0).unwrap().teams()[0].obs_dim;
     Rollout::new(
         &s,
-        vec![policy(obs_dim, 4)],
-        method,
+        vec![TeamPolicy {
+            method,
+            ..policy(obs_dim, 4)
+        }],
         true,
         settings(),
         9,
@@ -136,7 +139,6 @@ fn test_games_are_deterministic_and_comm_off_changes_the_policy() {
         let eps = play(
             &s,
             vec![policy(obs_dim, 4)],
-            Method::Atoc,
             comm,
             settings(),
             5,
@@ -175,7 +177,6 @@ fn training_forms_the_groups_evaluation_forms_when_nothing_is_flipped() {
         let mut r = Rollout::new(
             &s,
             vec![policy(obs_dim, 4)],
-            Method::Atoc,
             true,
             probe,
             9,
@@ -201,7 +202,6 @@ fn training_forms_the_groups_evaluation_forms_when_nothing_is_flipped() {
         r = Rollout::new(
             &s,
             vec![policy(obs_dim, 4)],
-            Method::Atoc,
             true,
             cfg,
             9,
@@ -232,16 +232,7 @@ fn the_neighbours_critic_gets_each_agents_nearest_teammates_and_its_delta_q() {
     p.cfg.critic = atoc_model::CriticKind::Neighbours;
     p.cfg.critic_neighbours = 2;
     p.nets = TeamNets::new(&p.cfg, 4, &atoc_model::cpu_device());
-    let mut r = Rollout::new(
-        &s,
-        vec![p],
-        Method::Atoc,
-        true,
-        settings(),
-        9,
-        atoc_model::cpu_device(),
-    )
-    .unwrap();
+    let mut r = Rollout::new(&s, vec![p], true, settings(), 9, atoc_model::cpu_device()).unwrap();
     let fields = r.world.fields(0, 0);
     let out = r.step(Mode::Train).unwrap();
     let nb = &out.steps[0].neighbours;

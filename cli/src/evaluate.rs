@@ -1,5 +1,7 @@
 //! `atoc eval`: test games with a checkpoint (or an untrained / random policy for comparison) and
-//! the scenario's metrics as a table, mean ± std over the games.
+//! the scenario's metrics as a table, mean ± std over the games. In a two-team scenario each team
+//! may come from a checkpoint of its own (`--team prey=RUN`), so any trained predators meet any
+//! trained prey.
 
 use std::path::{Path, PathBuf};
 
@@ -17,6 +19,11 @@ pub struct EvalArgs {
     /// A run directory (uses its newest checkpoint) or one checkpoint directory.
     #[arg(long)]
     pub checkpoint: Option<PathBuf>,
+    /// One team's networks from another run or checkpoint, e.g. `--team prey=runs/pp-ddpg`
+    /// (repeatable): each team plays with its own checkpoint's networks, method and sizes. Teams
+    /// not named come from --checkpoint (without it, the first --team's run sets the scenario).
+    #[arg(long = "team", value_name = "NAME=RUN", value_parser = parse_team_source)]
+    pub teams: Vec<TeamSource>,
     /// Test games.
     #[arg(long, default_value_t = 30)]
     pub episodes: usize,
@@ -33,7 +40,7 @@ pub struct EvalArgs {
     pub paired: bool,
     /// Play the same games with a second checkpoint and print the paired difference
     /// (--checkpoint − --against) with its 95 % confidence interval.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "teams")]
     pub against: Option<PathBuf>,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
@@ -45,6 +52,25 @@ pub struct EvalArgs {
     /// --agents still applies, e.g. --agents 100 for the paper's transfer test).
     #[command(flatten)]
     pub config: ConfigArgs,
+}
+
+/// `--team NAME=RUN`: where one team's networks come from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TeamSource {
+    pub team: String,
+    pub run: PathBuf,
+}
+
+fn parse_team_source(s: &str) -> Result<TeamSource, String> {
+    match s.split_once('=') {
+        Some((team, run)) if !team.is_empty() && !run.is_empty() => Ok(TeamSource {
+            team: team.to_string(),
+            run: PathBuf::from(run),
+        }),
+        _ => Err(format!(
+            "{s:?} is not NAME=RUN (a team of the scenario, e.g. prey=runs/pp-ddpg)"
+        )),
+    }
 }
 
 /// What plays the test games.
@@ -65,10 +91,17 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let ckpt = a
         .checkpoint
         .as_deref()
+        .or(a.teams.first().map(|t| t.run.as_path()))
         .map(resolve_checkpoint)
         .transpose()?;
     if a.policy == PolicyKind::Trained && ckpt.is_none() {
-        bail!("--policy trained needs --checkpoint");
+        bail!("--policy trained needs --checkpoint or --team");
+    }
+    if a.policy != PolicyKind::Trained && !a.teams.is_empty() {
+        bail!(
+            "--team loads trained networks: it does not go with --policy {:?}",
+            a.policy
+        );
     }
     let cfg = eval_config(&a, ckpt.as_deref())?;
     let episodes = games(&a, &cfg, ckpt.as_deref(), !a.no_comm)?;
@@ -141,12 +174,13 @@ fn games(
             play_baseline(&cfg.scenario, Baseline::StayStill, a.episodes, a.eval_seed)
         }
         PolicyKind::Trained | PolicyKind::Untrained => {
-            let policies =
-                load_policies(cfg, ckpt.filter(|_| a.policy == PolicyKind::Trained), &dev)?;
+            let policies = match ckpt.filter(|_| a.policy == PolicyKind::Trained) {
+                Some(dir) => team_policies(a, cfg, dir, &dev)?,
+                None => load_policies(cfg, None, &dev)?,
+            };
             play(
                 &cfg.scenario,
                 policies,
-                cfg.method,
                 comm,
                 cfg.actor.clone(),
                 a.episodes,
@@ -189,30 +223,123 @@ pub fn run_config_of(dir: &Path) -> Result<RunConfig> {
         .with_context(|| format!("the run config stored in {} is invalid", dir.display()))
 }
 
+/// Every team's networks from checkpoint `dir` (fresh seeded ones without a checkpoint).
 pub fn load_policies(
     cfg: &RunConfig,
     ckpt: Option<&Path>,
     dev: &burn::tensor::Device,
 ) -> Result<Vec<TeamPolicy>> {
-    cfg.teams()?
-        .into_iter()
-        .enumerate()
-        .map(|(i, t)| {
-            let mut nets = TeamNets::new(&t.model, atoc_model::team_seed(cfg.seed, i), dev);
-            if let Some(dir) = ckpt {
-                let file = dir.join(format!("{}.safetensors", t.name));
-                let tensors = atoc_model::load_safetensors(&file)
-                    .with_context(|| format!("loading {}", file.display()))?;
-                nets = atoc_model::import_named(nets, &tensors)
-                    .with_context(|| format!("weights in {}", file.display()))?;
-            }
-            Ok(TeamPolicy {
-                nets,
-                cfg: t.model,
-                version: 0,
-            })
-        })
+    (0..cfg.teams()?.len())
+        .map(|i| load_team(cfg, i, ckpt, dev))
         .collect()
+}
+
+/// Team `index` of `cfg`: its networks, sizes and method, from `ckpt` or freshly seeded.
+fn load_team(
+    cfg: &RunConfig,
+    index: usize,
+    ckpt: Option<&Path>,
+    dev: &burn::tensor::Device,
+) -> Result<TeamPolicy> {
+    let t = cfg.teams()?.swap_remove(index);
+    let mut nets = TeamNets::new(&t.model, atoc_model::team_seed(cfg.seed, index), dev);
+    if let Some(dir) = ckpt {
+        let file = dir.join(format!("{}.safetensors", t.name));
+        let tensors = atoc_model::load_safetensors(&file)
+            .with_context(|| format!("loading {}", file.display()))?;
+        nets = atoc_model::import_named(nets, &tensors)
+            .with_context(|| format!("weights in {}", file.display()))?;
+    }
+    Ok(TeamPolicy {
+        nets,
+        cfg: t.model,
+        method: cfg.method,
+        version: 0,
+    })
+}
+
+/// Each team from its `--team` checkpoint, the others from `dir`; a `--team` whose run is of
+/// another scenario, or lacks the team, or sizes it otherwise, is refused naming both.
+fn team_policies(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    dir: &Path,
+    dev: &burn::tensor::Device,
+) -> Result<Vec<TeamPolicy>> {
+    let teams = cfg.teams()?;
+    let names: Vec<&str> = teams.iter().map(|t| t.name.as_str()).collect();
+    if let Some(bad) = a.teams.iter().find(|s| !names.contains(&s.team.as_str())) {
+        bail!(
+            "--team {}={}: scenario {} has no team {:?}; its teams: {}",
+            bad.team,
+            bad.run.display(),
+            cfg.scenario.name(),
+            bad.team,
+            names.join(", ")
+        );
+    }
+    teams
+        .iter()
+        .enumerate()
+        .map(
+            |(i, t)| match a.teams.iter().rev().find(|s| s.team == t.name) {
+                None => load_team(cfg, i, Some(dir), dev),
+                Some(s) => {
+                    let other_dir = resolve_checkpoint(&s.run)?;
+                    let other = eval_config(a, Some(&other_dir))?;
+                    check_team_fits(cfg, dir, &other, &other_dir, t)?;
+                    let j = other.teams()?.iter().position(|o| o.name == t.name);
+                    load_team(&other, j.expect("checked"), Some(&other_dir), dev)
+                }
+            },
+        )
+        .collect()
+}
+
+/// `other` (from `other_dir`) can stand in for team `t` of `cfg` (from `dir`): same scenario, and
+/// the team sees and acts in the same dimensions.
+fn check_team_fits(
+    cfg: &RunConfig,
+    dir: &Path,
+    other: &RunConfig,
+    other_dir: &Path,
+    t: &atoc_learner::TeamSpec,
+) -> Result<()> {
+    if other.scenario != cfg.scenario {
+        bail!(
+            "--team {}={}: its scenario ({} {}) differs from {}'s ({} {}): the games would not be the same",
+            t.name,
+            other_dir.display(),
+            other.scenario.name(),
+            agents(other),
+            dir.display(),
+            cfg.scenario.name(),
+            agents(cfg)
+        );
+    }
+    let theirs = other.teams()?.into_iter().find(|o| o.name == t.name);
+    let dims = |m: &atoc_model::ModelConfig| (m.obs_dim, m.act_dim);
+    match theirs {
+        Some(o) if o.n_agents == t.n_agents && dims(&o.model) == dims(&t.model) => Ok(()),
+        Some(o) => bail!(
+            "--team {}={}: its team has {} agents with obs {} act {}, {} plays {} with obs {} act {}",
+            t.name,
+            other_dir.display(),
+            o.n_agents,
+            o.model.obs_dim,
+            o.model.act_dim,
+            dir.display(),
+            t.n_agents,
+            t.model.obs_dim,
+            t.model.act_dim
+        ),
+        None => bail!(
+            "--team {}={}: that run has no team {:?}",
+            t.name,
+            other_dir.display(),
+            t.name
+        ),
+    }
 }
 
 fn print_table(
@@ -225,6 +352,9 @@ fn print_table(
         (PolicyKind::Trained, Some(c)) => format!("{} from {}", cfg.method, c.display()),
         (p, _) => format!("{} policy", format!("{p:?}").to_lowercase()),
     };
+    let what = a.teams.iter().fold(what, |w, s| {
+        format!("{w}; team {} from {}", s.team, s.run.display())
+    });
     let comm = if a.no_comm {
         " (communication off)"
     } else {
@@ -247,4 +377,141 @@ fn agents(cfg: &RunConfig) -> usize {
     cfg.teams()
         .map(|t| t.iter().map(|t| t.n_agents).sum())
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use atoc_actor::world::ScenarioConfig;
+    use atoc_learner::TeamTrainer;
+    use atoc_learner::checkpoint::{self, CheckpointState};
+    use atoc_model::Method;
+
+    use super::*;
+
+    /// A small predator–prey run config whose networks are trained by `method`.
+    fn config(method: Method, predators: usize) -> RunConfig {
+        let mut scenario = ScenarioConfig::predator_prey(predators, 2);
+        if let ScenarioConfig::PredatorPrey(c) = &mut scenario {
+            c.episode_len = 6;
+        }
+        let mut c = RunConfig {
+            method,
+            scenario,
+            ..RunConfig::default()
+        };
+        c.net.thought_dim = 8;
+        c.net.encoder_hidden = 8;
+        c.net.policy_hidden = [8, 8];
+        c.net.critic_hidden = [8, 8];
+        c.net.attention_hidden = 4;
+        c.net.lstm_hidden = 4;
+        c
+    }
+
+    /// A checkpoint of `cfg`'s fresh networks in `<dir>/checkpoints/`, as the learner writes one.
+    fn write_run(dir: &Path, cfg: &RunConfig) {
+        let dev = atoc_model::cpu_device();
+        let teams = cfg.teams().unwrap();
+        let trainers: Vec<TeamTrainer> = teams
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                TeamTrainer::new(
+                    &t.name,
+                    cfg.method,
+                    t.model.clone(),
+                    cfg.learner.hyper.clone(),
+                    atoc_model::team_seed(cfg.seed + 7, i),
+                    &dev,
+                )
+            })
+            .collect();
+        let state = CheckpointState {
+            updates: 1,
+            version: 1,
+            env_steps: 0,
+            episodes: 0,
+            warmup_end: None,
+            method: cfg.method.as_str().into(),
+            teams: teams.iter().map(|t| t.name.clone()).collect(),
+            config: serde_json::to_value(cfg).unwrap(),
+        };
+        checkpoint::write(&dir.join("checkpoints"), &state, &trainers).unwrap();
+    }
+
+    fn args(checkpoint: &Path, teams: &[(&str, &Path)], json: &Path) -> EvalArgs {
+        EvalArgs {
+            checkpoint: Some(checkpoint.to_path_buf()),
+            teams: teams
+                .iter()
+                .map(|(t, p)| TeamSource {
+                    team: t.to_string(),
+                    run: p.to_path_buf(),
+                })
+                .collect(),
+            episodes: 2,
+            no_comm: false,
+            policy: PolicyKind::Trained,
+            paired: true,
+            against: None,
+            eval_seed: 5,
+            json: Some(json.to_path_buf()),
+            config: ConfigArgs::default(),
+        }
+    }
+
+    #[test]
+    fn predators_and_prey_of_different_methods_meet_and_misfits_are_refused_naming_both() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (atoc, ddpg) = (tmp.path().join("atoc"), tmp.path().join("ddpg"));
+        write_run(&atoc, &config(Method::Atoc, 4));
+        write_run(&ddpg, &config(Method::Ddpg, 4));
+        let json = tmp.path().join("table.json");
+        run(args(&atoc, &[("prey", &ddpg)], &json)).unwrap();
+        let table: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let mean = table["return"]["mean"].as_f64().unwrap();
+        assert!(mean.is_finite(), "{table}");
+        assert!(table["paired_difference"]["return"]["ci95"].is_number());
+
+        let dev = atoc_model::cpu_device();
+        let a = args(&atoc, &[("prey", &ddpg)], &json);
+        let cfg = eval_config(&a, Some(&resolve_checkpoint(&atoc).unwrap())).unwrap();
+        let ps = team_policies(&a, &cfg, &resolve_checkpoint(&atoc).unwrap(), &dev).unwrap();
+        let methods: Vec<Method> = ps.iter().map(|p| p.method).collect();
+        assert_eq!(
+            methods,
+            [Method::Atoc, Method::Ddpg],
+            "each team keeps its own method"
+        );
+
+        let nav = tmp.path().join("nav");
+        write_run(
+            &nav,
+            &RunConfig {
+                scenario: ScenarioConfig::navigation(3, 3),
+                ..config(Method::Ddpg, 4)
+            },
+        );
+        let big = tmp.path().join("big");
+        write_run(&big, &config(Method::Ddpg, 6));
+        for (team, other, says) in [
+            ("prey", &nav, "navigation"),
+            ("prey", &big, "differs"),
+            ("wolves", &ddpg, "no team \"wolves\""),
+        ] {
+            let e = run(args(&atoc, &[(team, other)], &json)).unwrap_err();
+            let e = format!("{e:#}");
+            assert!(
+                e.contains(&other.display().to_string()) && e.contains(says),
+                "names the misfit: {e}"
+            );
+            if team == "prey" {
+                assert!(
+                    e.contains(&atoc.display().to_string()),
+                    "and the base run: {e}"
+                );
+            }
+        }
+    }
 }

@@ -1,6 +1,7 @@
 //! `atoc plot`: learning curves from `<run>/metrics.jsonl` as a PNG: per-episode return and every
 //! scenario metric against episodes (raw points faint, moving average bold), learner losses, and
-//! per ΔQ batch the share of ΔQ > 0 and the attention's AUC before training on it.
+//! per ΔQ batch the share of ΔQ > 0 and the attention's AUC before training on it. Given several
+//! runs it draws one figure comparing them: per episode series, each run's moving average.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -10,8 +11,10 @@ use plotters::prelude::*;
 
 #[derive(Debug, clap::Args)]
 pub struct PlotArgs {
-    /// Run directory holding metrics.jsonl.
-    pub run_dir: PathBuf,
+    /// Run directory holding metrics.jsonl; several draw one comparison figure (needs --out),
+    /// each run labelled by its directory's name.
+    #[arg(required = true, num_args = 1..)]
+    pub run_dirs: Vec<PathBuf>,
     /// Output PNG (default `<run>/learning_curves.png`).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -30,21 +33,38 @@ type Panel<'a> = (&'a String, &'a Vec<(f64, f64)>, &'static str);
 
 pub fn run(a: PlotArgs) -> Result<()> {
     anyhow::ensure!(a.window >= 1, "--window 0 is invalid: must be >= 1");
-    let path = a.run_dir.join("metrics.jsonl");
+    let runs = a
+        .run_dirs
+        .iter()
+        .map(|d| read_run(d))
+        .collect::<Result<Vec<_>>>()?;
+    register_font(a.font.as_deref())?;
+    let out = match (&a.out, a.run_dirs.as_slice()) {
+        (Some(o), _) => o.clone(),
+        (None, [one]) => one.join("learning_curves.png"),
+        (None, _) => bail!("--out is needed to compare {} runs", a.run_dirs.len()),
+    };
+    match runs.as_slice() {
+        [(_, episodes, learner)] => draw(&out, episodes, learner, a.window)?,
+        _ => draw_comparison(&out, &runs, a.window)?,
+    }
+    println!("wrote {}", out.display());
+    Ok(())
+}
+
+/// A run's label (its directory's name), episode series and learner series.
+fn read_run(dir: &Path) -> Result<(String, Series, Series)> {
+    let path = dir.join("metrics.jsonl");
     let text =
         std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     let (episodes, learner) = parse(&text);
     if episodes.is_empty() {
         bail!("{} has no episode lines yet", path.display());
     }
-    register_font(a.font.as_deref())?;
-    let out = a
-        .out
-        .clone()
-        .unwrap_or_else(|| a.run_dir.join("learning_curves.png"));
-    draw(&out, &episodes, &learner, a.window)?;
-    println!("wrote {}", out.display());
-    Ok(())
+    let label = dir
+        .file_name()
+        .map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into());
+    Ok((label, episodes, learner))
 }
 
 /// Episode series of the first team (x = episodes so far) and learner series (x = updates).
@@ -151,6 +171,73 @@ fn draw(out: &Path, episodes: &Series, learner: &Series, window: usize) -> Resul
     Ok(())
 }
 
+/// One panel per episode series any run has; in each, every run's moving average in its colour.
+fn draw_comparison(out: &Path, runs: &[(String, Series, Series)], window: usize) -> Result<()> {
+    let names: std::collections::BTreeSet<&String> =
+        runs.iter().flat_map(|(_, ep, _)| ep.keys()).collect();
+    let cols = 3;
+    let rows = names.len().div_ceil(cols);
+    let root = BitMapBackend::new(out, (1500, 400 * rows as u32)).into_drawing_area();
+    root.fill(&WHITE)?;
+    for (area, name) in root.split_evenly((rows, cols)).iter().zip(&names) {
+        let lines: Vec<(&str, Vec<(f64, f64)>)> = runs
+            .iter()
+            .filter_map(|(label, ep, _)| {
+                ep.get(*name)
+                    .map(|p| (label.as_str(), moving_average(p, window)))
+            })
+            .collect();
+        draw_lines(area, name, &lines)?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+fn draw_lines<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    name: &str,
+    lines: &[(&str, Vec<(f64, f64)>)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let all = || lines.iter().flat_map(|(_, p)| p.iter());
+    let (x0, x1) = bounds(all().map(|p| p.0));
+    let (y0, y1) = bounds(all().map(|p| p.1));
+    let mut chart = ChartBuilder::on(area)
+        .caption(name, ("sans-serif", 22))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    chart
+        .configure_mesh()
+        .x_desc("episodes")
+        .x_labels(6)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    for (i, (label, pts)) in lines.iter().enumerate() {
+        let colour = Palette99::pick(i).to_rgba();
+        chart
+            .draw_series(LineSeries::new(pts.clone(), colour.stroke_width(2)))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?
+            .label(*label)
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2)));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 14))
+        .draw()
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    Ok(())
+}
+
 fn draw_panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     name: &str,
@@ -248,5 +335,39 @@ mod tests {
         draw(&out, &ep, &Series::new(), 5).unwrap();
         let bytes = std::fs::read(&out).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
+    }
+
+    #[test]
+    fn compares_several_runs_in_one_png_and_asks_for_out() {
+        let dir = tempfile::tempdir().unwrap();
+        let runs: Vec<PathBuf> = ["atoc", "ddpg"]
+            .iter()
+            .enumerate()
+            .map(|(k, name)| {
+                let run = dir.path().join(name);
+                std::fs::create_dir(&run).unwrap();
+                let lines: String = (0..30)
+                    .map(|i| {
+                        format!(
+                            "{{\"kind\":\"episode\",\"team\":\"agents\",\"episodes_total\":{i},\"return\":{},\"metrics\":{{\"collisions\":{k}}}}}\n",
+                            -((30 - i + k) as f64)
+                        )
+                    })
+                    .collect();
+                std::fs::write(run.join("metrics.jsonl"), lines).unwrap();
+                run
+            })
+            .collect();
+        let args = |out: Option<PathBuf>| PlotArgs {
+            run_dirs: runs.clone(),
+            out,
+            window: 5,
+            font: None,
+        };
+        let e = run(args(None)).unwrap_err();
+        assert!(e.to_string().contains("--out"), "{e}");
+        let out = dir.path().join("cmp.png");
+        run(args(Some(out.clone()))).unwrap();
+        assert_eq!(&std::fs::read(&out).unwrap()[1..4], b"PNG");
     }
 }

@@ -54,7 +54,6 @@ pub fn run(a: RenderArgs) -> Result<()> {
     let mut r = Rollout::new(
         &cfg.scenario,
         policies,
-        cfg.method,
         !a.no_comm,
         settings,
         a.eval_seed,
