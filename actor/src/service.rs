@@ -108,6 +108,8 @@ struct Actor {
     last_view: Instant,
     /// Weights sets refused so far (from a non-learner, or mismatched).
     refused_weights: u64,
+    /// A put was abandoned at a stop: the link is blocked, a flush would only wait again.
+    put_abandoned: bool,
 }
 
 /// Runs an actor until `stop` is set.
@@ -119,7 +121,8 @@ pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
     while !stop.load(Ordering::Relaxed) {
         a.turn()?;
     }
-    // Sent if the link takes them within `atoc_proto::STOP_GRACE`; a cut link is not waited for.
+    // Sent if the link takes them within `atoc_proto::STOP_GRACE`; a link that already blocked a
+    // put is not waited on again (`send` and `publish_status` skip it).
     let last = a.core.flush_all(Instant::now());
     a.send(last)?;
     a.publish_status()?;
@@ -143,6 +146,7 @@ impl Actor {
             stop,
             last_view: Instant::now(),
             refused_weights: 0,
+            put_abandoned: false,
         })
     }
 
@@ -212,6 +216,9 @@ impl Actor {
     }
 
     fn send(&mut self, sends: Vec<Outgoing>) -> Result<()> {
+        if self.put_abandoned {
+            return Ok(()); // stopping over a blocked link: these puts would block as well
+        }
         let stop = &self.stop;
         for m in sends {
             let sent = match m {
@@ -223,6 +230,7 @@ impl Actor {
                 }
             };
             if sent.is_none() {
+                self.put_abandoned = true;
                 break;
             }
         }
@@ -230,8 +238,13 @@ impl Actor {
     }
 
     fn publish_status(&mut self) -> Result<()> {
+        if self.put_abandoned {
+            return Ok(()); // stopping over a blocked link: this put would block as well
+        }
         let st = self.core.status();
-        atoc_proto::put_unless_stopped(&self.links.status, None, &st, &self.stop)?;
+        if atoc_proto::put_unless_stopped(&self.links.status, None, &st, &self.stop)?.is_none() {
+            self.put_abandoned = true;
+        }
         self.last_status = Instant::now();
         Ok(())
     }
@@ -239,8 +252,6 @@ impl Actor {
 
 impl Drop for Actor {
     fn drop(&mut self) {
-        let session = &self.links.session;
-        self.rt
-            .block_on(atoc_proto::close_within(session, atoc_proto::STOP_GRACE));
+        atoc_proto::close_within(&self.links.session, atoc_proto::STOP_GRACE);
     }
 }

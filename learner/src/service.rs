@@ -495,9 +495,7 @@ fn overhead_share(secs: f64, update: Duration, idle: Duration) -> f64 {
 
 impl Drop for Learner {
     fn drop(&mut self) {
-        let session = &self.links.session;
-        self.rt
-            .block_on(atoc_proto::close_within(session, atoc_proto::STOP_GRACE));
+        atoc_proto::close_within(&self.links.session, atoc_proto::STOP_GRACE);
     }
 }
 

@@ -173,15 +173,6 @@ impl SessionOptions {
 pub const BLOCK_WAIT_BEFORE_CLOSE_US: u64 = 300_000_000;
 const BLOCK_WAIT_KEY: &str = "transport/link/tx/queue/congestion_control/block/wait_before_close";
 
-/// Closes `session`, waiting at most `limit`: over a cut link Zenoh's close waits ~10 s for the
-/// peer's answer, and a process that was asked to stop should not. Returns whether it closed.
-pub async fn close_within(session: &zenoh::Session, limit: std::time::Duration) -> bool {
-    matches!(
-        tokio::time::timeout(limit, session.close()).await,
-        Ok(Ok(()))
-    )
-}
-
 /// Opens a session as `opts` say.
 pub async fn open_session(opts: &SessionOptions) -> Result<zenoh::Session, ProtoError> {
     let config = opts.to_config()?;

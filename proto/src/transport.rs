@@ -171,6 +171,21 @@ pub fn put_unless_stopped<M: Message>(
     }
 }
 
+/// Closes `session`, waiting at most `limit`: over a cut link Zenoh's close blocks its thread for
+/// the transport's lease (10 s) before it gives up on the peer, and a process asked to stop should
+/// not wait that long. The close goes on in its own thread; returns whether it finished in time.
+pub fn close_within(session: &Session, limit: Duration) -> bool {
+    let s = session.clone();
+    matches!(
+        unless_stopped(
+            move || s.close().wait().is_ok(),
+            &AtomicBool::new(true),
+            limit
+        ),
+        Finished::Done(true)
+    )
+}
+
 /// How a job run by [`unless_stopped`] ended.
 #[derive(Debug, PartialEq)]
 pub enum Finished<T> {
