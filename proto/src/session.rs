@@ -140,6 +140,14 @@ impl SessionOptions {
             BLOCK_WAIT_KEY,
             &BLOCK_WAIT_BEFORE_CLOSE_US.to_string(),
         )?;
+        // Zenoh reassembles messages of up to 1 GiB by default. Up to the protocol's own limit
+        // (plus 1 MiB of headroom) a message reaches the decoder, which refuses and counts what is
+        // over the limit; Zenoh drops anything larger unseen, so no message can hold more memory.
+        insert(
+            &mut config,
+            "transport/link/rx/max_message_size",
+            &MAX_ZENOH_MESSAGE.to_string(),
+        )?;
         if !self.listen.is_empty() {
             insert(&mut config, "listen/endpoints", &json_list(&self.listen))?;
         } else if self.mode == Mode::Peer && listens_by_zenoh_default(&config) {
@@ -168,6 +176,9 @@ impl SessionOptions {
         Ok(config)
     }
 }
+
+/// The largest message Zenoh reassembles: the protocol's limit plus 1 MiB for headers.
+pub const MAX_ZENOH_MESSAGE: usize = crate::limits::MAX_MESSAGE_BYTES + (1 << 20);
 
 /// How long a blocking put may wait for queue space before Zenoh gives up on the link: 5 minutes.
 pub const BLOCK_WAIT_BEFORE_CLOSE_US: u64 = 300_000_000;

@@ -269,14 +269,34 @@ pub struct Received<M> {
     pub msg: M,
 }
 
+/// Payload bytes a [`MessageQueue`] holds at most (a message larger than that still gets in when
+/// the queue is empty): the message count alone would let 256 messages of the protocol's
+/// 256 MiB limit hold 64 GiB.
+pub const QUEUE_BYTES: usize = 512 << 20;
+
 #[derive(Default)]
 struct QueueStats {
     accepted: AtomicU64,
     superseded: AtomicU64,
+    /// Payload bytes of the messages queued now, and a wake-up for a callback waiting for room.
+    bytes: Mutex<usize>,
+    room: std::sync::Condvar,
     rejected: Mutex<BTreeMap<String, u64>>,
 }
 
 impl QueueStats {
+    fn lock_bytes(&self) -> std::sync::MutexGuard<'_, usize> {
+        self.bytes.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+
+    /// A consumer took messages of `size` bytes in all out of the queue.
+    fn release(&self, size: usize) {
+        if size > 0 {
+            *self.lock_bytes() -= size;
+            self.room.notify_all();
+        }
+    }
+
     fn reject(&self, key: &str, err: &ProtoError) {
         let mut rejected = self.rejected.lock().unwrap_or_else(PoisonError::into_inner);
         let count = rejected.entry(err.reason().to_owned()).or_insert(0);
@@ -294,13 +314,14 @@ impl QueueStats {
 }
 
 /// A subscription that decodes and validates in Zenoh's receive callback and hands messages over
-/// through a bounded queue. What fails to decode is dropped, counted by [`ProtoError::reason`] and
-/// logged. When the queue is full, [`MessageQueue::subscribe`] blocks the callback (back-pressure,
-/// see the module docs) and [`MessageQueue::subscribe_latest`] drops the oldest queued message.
+/// through a queue bounded in messages and in payload bytes ([`QUEUE_BYTES`]). What fails to
+/// decode is dropped, counted by [`ProtoError::reason`] and logged. When the queue is full,
+/// [`MessageQueue::subscribe`] blocks the callback (back-pressure, see the module docs) and
+/// [`MessageQueue::subscribe_latest`] drops the oldest queued message.
 pub struct MessageQueue<M> {
     // Declared before the subscriber so it drops first: dropping the receiver wakes a callback
     // blocked on a full queue before the subscriber is undeclared.
-    rx: flume::Receiver<Received<M>>,
+    rx: flume::Receiver<(Received<M>, usize)>,
     stats: Arc<QueueStats>,
     capacity: usize,
     _subscriber: Subscriber<()>,
@@ -374,9 +395,9 @@ impl<M: Message + Send + 'static> MessageQueue<M> {
 
 /// The callback's end of a [`MessageQueue`].
 struct Sink<M> {
-    tx: flume::Sender<Received<M>>,
+    tx: flume::Sender<(Received<M>, usize)>,
     /// Set for drop-oldest queues: lets the callback make room.
-    oldest: Option<flume::Receiver<Received<M>>>,
+    oldest: Option<flume::Receiver<(Received<M>, usize)>>,
     stats: Arc<QueueStats>,
 }
 
@@ -391,51 +412,109 @@ impl<M: Message> Sink<M> {
             self.stats.reject(&key, &err);
             return;
         }
-        match decode_from::<M>(&key, &sample.payload().to_bytes()) {
+        let bytes = sample.payload().to_bytes();
+        match decode_from::<M>(&key, &bytes) {
             Ok(msg) => {
                 self.stats.accepted.fetch_add(1, Ordering::Relaxed);
-                self.push(Received { key, msg });
+                self.push(Received { key, msg }, bytes.len());
             }
             Err(err) => self.stats.reject(&key, &err),
         }
     }
+}
 
-    fn push(&self, item: Received<M>) {
+impl<M> Sink<M> {
+    fn push(&self, item: Received<M>, size: usize) {
         let Some(oldest) = &self.oldest else {
+            self.wait_for_room(size);
             // Blocks while the queue is full; errors only when the queue was dropped.
-            let _ = self.tx.send(item);
+            if self.tx.send((item, size)).is_err() {
+                self.stats.release(size);
+            }
             return;
         };
-        let mut item = item;
+        self.drop_oldest_for(oldest, size);
+        let mut item = (item, size);
         loop {
             match self.tx.try_send(item) {
                 Ok(()) => return,
                 Err(flume::TrySendError::Full(back)) => {
                     item = back;
-                    if oldest.try_recv().is_ok() {
+                    if let Ok((_, s)) = oldest.try_recv() {
+                        self.stats.release(s);
                         self.stats.superseded.fetch_add(1, Ordering::Relaxed);
                     }
                 }
-                Err(flume::TrySendError::Disconnected(_)) => return,
+                Err(flume::TrySendError::Disconnected(_)) => {
+                    self.stats.release(size);
+                    return;
+                }
             }
         }
+    }
+
+    /// Blocks until `size` more payload bytes fit within [`QUEUE_BYTES`] (or the queue is empty,
+    /// or its consumer is gone), then counts them in.
+    fn wait_for_room(&self, size: usize) {
+        let mut queued = self.stats.lock_bytes();
+        while *queued > 0 && *queued + size > QUEUE_BYTES && !self.tx.is_disconnected() {
+            queued = self
+                .stats
+                .room
+                .wait_timeout(queued, Duration::from_millis(100))
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+        }
+        *queued += size;
+    }
+
+    /// Drops the oldest messages until `size` more bytes fit (drop-oldest queues), counts them in.
+    fn drop_oldest_for(&self, oldest: &flume::Receiver<(Received<M>, usize)>, size: usize) {
+        loop {
+            let over = {
+                let queued = self.stats.lock_bytes();
+                *queued > 0 && *queued + size > QUEUE_BYTES
+            };
+            if !over {
+                break;
+            }
+            match oldest.try_recv() {
+                Ok((_, s)) => {
+                    self.stats.release(s);
+                    self.stats.superseded.fetch_add(1, Ordering::Relaxed);
+                }
+                Err(_) => break,
+            }
+        }
+        *self.stats.lock_bytes() += size;
     }
 }
 
 impl<M> MessageQueue<M> {
+    fn taken(&self, (item, size): (Received<M>, usize)) -> Received<M> {
+        self.stats.release(size);
+        item
+    }
+
     /// The next message if one is waiting.
     pub fn try_recv(&self) -> Option<Received<M>> {
-        self.rx.try_recv().ok()
+        self.rx.try_recv().ok().map(|i| self.taken(i))
     }
 
     /// Waits for the next message; `None` once the subscription has ended (session closed).
     pub async fn recv(&self) -> Option<Received<M>> {
-        self.rx.recv_async().await.ok()
+        self.rx.recv_async().await.ok().map(|i| self.taken(i))
     }
 
     /// Up to `max` waiting messages, without waiting.
     pub fn drain(&self, max: usize) -> Vec<Received<M>> {
-        self.rx.try_iter().take(max).collect()
+        let items: Vec<_> = self.rx.try_iter().take(max).collect();
+        items.into_iter().map(|i| self.taken(i)).collect()
+    }
+
+    /// Payload bytes of the messages waiting.
+    pub fn queued_bytes(&self) -> usize {
+        *self.stats.lock_bytes()
     }
 
     /// Messages waiting in the queue.
@@ -584,6 +663,53 @@ fn parse_key(key: &str) -> Result<KeyExpr<'static>, ProtoError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sink(drop_oldest: bool) -> (Sink<u8>, flume::Receiver<(Received<u8>, usize)>) {
+        let (tx, rx) = flume::bounded(8);
+        let sink = Sink {
+            tx,
+            oldest: drop_oldest.then(|| rx.clone()),
+            stats: Arc::new(QueueStats::default()),
+        };
+        (sink, rx)
+    }
+
+    fn item(n: u8) -> Received<u8> {
+        Received {
+            key: "k".into(),
+            msg: n,
+        }
+    }
+
+    #[test]
+    fn queues_hold_at_most_their_byte_budget_blocking_or_dropping_the_oldest() {
+        let big = QUEUE_BYTES / 2 + 1;
+        // Drop-oldest: the second big message pushes the first out.
+        let (s, rx) = sink(true);
+        s.push(item(1), big);
+        s.push(item(2), big);
+        assert_eq!(s.stats.superseded.load(Ordering::Relaxed), 1);
+        assert_eq!(*s.stats.lock_bytes(), big);
+        assert_eq!(rx.try_recv().unwrap().0.msg, 2);
+        // Blocking: the second big message waits until the consumer takes the first.
+        let (s, rx) = sink(false);
+        let s = Arc::new(s);
+        s.push(item(1), big);
+        let pusher = {
+            let s = Arc::clone(&s);
+            std::thread::spawn(move || s.push(item(2), big))
+        };
+        std::thread::sleep(Duration::from_millis(300));
+        assert_eq!(rx.len(), 1, "the second push waits for room");
+        let (first, size) = rx.recv().unwrap();
+        s.stats.release(size);
+        pusher.join().unwrap();
+        assert_eq!((first.msg, rx.len()), (1, 1));
+        // A message larger than the whole budget still gets into an empty queue.
+        let (s, rx) = sink(false);
+        s.push(item(3), QUEUE_BYTES * 2);
+        assert_eq!(rx.len(), 1);
+    }
 
     #[test]
     fn a_blocked_job_is_abandoned_one_grace_after_a_stop_and_a_quick_one_finishes() {

@@ -309,12 +309,24 @@ fn a_hostile_peer_cannot_stop_stall_or_poison_training() {
     let before = p.rejected();
     let mut big = vec![0xc4u8; atoc_proto::limits::MAX_MESSAGE_BYTES + 1];
     big[0] = 0x80;
+    let t = Instant::now();
     p.put_bytes(&p.exp_key("x-big"), big);
-    p.still_trains("a payload over the size limit");
-    eprintln!(
-        "the oversized payload: {:?}",
-        added(&before, &p.w.learner().rejected)
+    p.w.until(
+        Duration::from_secs(60),
+        "the oversized payload to be refused as too_large",
+        &p.logs,
+        |w| {
+            added(&before, &w.learner().rejected)
+                .get("too_large")
+                .is_some_and(|&n| n >= 1)
+        },
     );
+    eprintln!(
+        "the oversized payload: refused as {:?} {:?} after the put",
+        added(&before, &p.w.learner().rejected),
+        t.elapsed()
+    );
+    p.still_trains("a payload over the size limit");
 
     drop(p);
     assert!(a0.child.try_wait().unwrap().is_none(), "a0 exited");
