@@ -112,6 +112,9 @@ pub struct LearnerCore {
     attention_updates: u64,
     interval: IntervalSums,
     rng: StdRng,
+    /// Episodes counted when this core started (a resumed run's count): warm-up, which refills
+    /// the replay, lasts `warmup_episodes` from here.
+    episodes_at_start: u64,
 }
 
 impl LearnerCore {
@@ -159,11 +162,14 @@ impl LearnerCore {
             attention_updates: 0,
             interval: IntervalSums::default(),
             rng: StdRng::seed_from_u64(seed),
+            episodes_at_start: 0,
         }
     }
 
-    /// Counters and limiter as a checkpoint left them (load the networks with `trainers_mut`
-    /// first: they become the last good copy).
+    /// Counters as a checkpoint left them (load the networks with `trainers_mut` first: they
+    /// become the last good copy). The replay is not checkpointed, so warm-up starts over: no
+    /// update until `warmup_episodes` more episodes have refilled it, and the steps of the
+    /// refill are not owed updates (the ratio resumes where it was).
     pub fn restore(&mut self, s: &CheckpointState) {
         self.last_good = self.trainers.clone();
         self.counters = Counters {
@@ -172,7 +178,8 @@ impl LearnerCore {
             env_steps: s.env_steps,
             episodes: s.episodes,
         };
-        self.limiter.restore(s.warmup_end);
+        self.limiter.restart_warmup();
+        self.episodes_at_start = s.episodes;
     }
 
     /// The checkpoint's counters and limiter state; `config` is the run's resolved config.
@@ -308,10 +315,11 @@ impl LearnerCore {
     /// arrived and every team's replay holds something to sample.
     fn maybe_end_warmup(&mut self) {
         if self.limiter.warming_up()
-            && self.counters.episodes >= self.settings.warmup_episodes
+            && self.counters.episodes - self.episodes_at_start >= self.settings.warmup_episodes
             && self.replays.iter().all(|r| !r.is_empty())
         {
-            self.limiter.end_warmup(self.counters.env_steps);
+            self.limiter
+                .end_warmup(self.counters.env_steps, self.counters.updates);
             tracing::info!(
                 env_steps = self.counters.env_steps,
                 episodes = self.counters.episodes,
@@ -811,6 +819,41 @@ mod tests {
         assert!(st.env_steps < st.allowed_steps, "{st:?}");
         c.ingest_experience(&exp_key("a0"), &batch("a0", 1, 5, false))
             .unwrap();
+    }
+
+    #[test]
+    fn a_resumed_core_warms_up_again_then_keeps_the_ratio_without_a_debt() {
+        let mut c = core(2);
+        for seq in 0..2 {
+            c.ingest_experience(&exp_key("a0"), &batch("a0", seq, 5, true))
+                .unwrap();
+        }
+        c.ingest_experience(&exp_key("a0"), &batch("a0", 2, 4, false))
+            .unwrap();
+        assert_eq!(run_all(&mut c).len(), 4);
+        let state = c.checkpoint_state(serde_json::Value::Null);
+        let mut r = core(2);
+        r.restore(&state);
+        assert!(r.warming_up(), "the replay is empty after a resume");
+        r.ingest_experience(&exp_key("a0"), &batch("a0", 3, 5, true))
+            .unwrap();
+        assert!(
+            r.step().is_none(),
+            "one episode of the two that refill the replay"
+        );
+        r.ingest_experience(&exp_key("a0"), &batch("a0", 4, 5, true))
+            .unwrap();
+        assert!(!r.warming_up());
+        assert!(
+            r.step().is_none(),
+            "the refill's 10 steps are not owed updates"
+        );
+        r.ingest_experience(&exp_key("a0"), &batch("a0", 5, 3, false))
+            .unwrap();
+        assert_eq!(run_all(&mut r).len(), 3, "one update per step again");
+        let st = r.status(BTreeMap::new());
+        assert_eq!((st.updates, st.env_steps), (4 + 3, 14 + 13));
+        assert_eq!(st.allowed_steps, st.env_steps + 5, "caught up: slack ahead");
     }
 
     #[test]

@@ -25,14 +25,18 @@ impl Limiter {
         self.warmup_end.is_none()
     }
 
-    /// Ends warm-up at `collected` env steps; later calls keep the first value.
-    pub fn end_warmup(&mut self, collected: u64) {
-        self.warmup_end.get_or_insert(collected);
+    /// Ends warm-up at `collected` env steps with `updates` already done (0 on a fresh run; a
+    /// resumed run's count after its refill): the ratio counts from here, so the steps collected
+    /// while warming up are not owed updates. Later calls keep the first value.
+    pub fn end_warmup(&mut self, collected: u64, updates: u64) {
+        let paid = (updates as f64 / self.updates_per_step).ceil() as u64;
+        self.warmup_end
+            .get_or_insert(collected.saturating_sub(paid));
     }
 
-    /// Restores the state of a resumed run.
-    pub fn restore(&mut self, warmup_end: Option<u64>) {
-        self.warmup_end = warmup_end;
+    /// Warms up again (a resumed run refills its replay before it updates).
+    pub fn restart_warmup(&mut self) {
+        self.warmup_end = None;
     }
 
     pub fn warmup_end(&self) -> Option<u64> {
@@ -82,8 +86,8 @@ mod tests {
     #[test]
     fn ratio_is_enforced_on_both_sides() {
         let mut l = Limiter::new(0.5, 10);
-        l.end_warmup(1500);
-        l.end_warmup(9999); // ignored: warm-up ends once
+        l.end_warmup(1500, 0);
+        l.end_warmup(9999, 0); // ignored: warm-up ends once
         assert!(!l.may_update(1500, 0));
         assert!(l.may_update(1502, 0));
         assert!(!l.may_update(1502, 1));
@@ -100,7 +104,7 @@ mod tests {
             l.takes(u64::MAX - 5, 1_000, 0, 7),
             "warm-up takes everything"
         );
-        l.end_warmup(100);
+        l.end_warmup(100, 0);
         // 100 + 0 updates + 10 slack = 110 allowed, + 5 overshoot.
         assert!(l.takes(110, 5, 0, 5));
         assert!(!l.takes(110, 6, 0, 5));
@@ -108,5 +112,15 @@ mod tests {
             l.takes(110, 6, 1, 5),
             "one more update pays for one more step"
         );
+    }
+
+    #[test]
+    fn a_warm_up_that_ends_after_updates_owes_none_for_its_steps() {
+        let mut l = Limiter::new(0.5, 10);
+        // A resumed run: 400 updates done, its replay refilled up to 5,000 env steps.
+        l.end_warmup(5_000, 400);
+        assert!(!l.may_update(5_000, 400), "the refill is not owed updates");
+        assert!(l.may_update(5_002, 400));
+        assert_eq!(l.allowed_steps(400), 5_000 + 10);
     }
 }
