@@ -342,6 +342,22 @@ impl Rollout {
         }
     }
 
+    /// Agents of `team` in one env that take part in communication this step: ATOC's group
+    /// members, or all of them for a method whose channel spans the team (none with comm off).
+    fn communicating_agents(&self, team: usize, groups: &[Group], n: usize) -> u64 {
+        let method = self.policies[team].method;
+        if !self.comm {
+            0
+        } else if method.communicates_with_all() {
+            n as u64
+        } else {
+            atoc_model::communicating(groups, n)
+                .iter()
+                .filter(|&&c| c)
+                .count() as u64
+        }
+    }
+
     fn collect(
         &mut self,
         out: atoc_world::VecStep,
@@ -354,10 +370,7 @@ impl Rollout {
             for (team, spec) in teams.iter().enumerate() {
                 let (n, od, ad) = (spec.n_agents, spec.obs_dim, spec.act_dim);
                 let groups = self.groups[team][env].clone();
-                self.comm_agent_steps[team][env] += atoc_model::communicating(&groups, n)
-                    .iter()
-                    .filter(|&&c| c)
-                    .count() as u64;
+                self.comm_agent_steps[team][env] += self.communicating_agents(team, &groups, n);
                 res.steps.push(TeamEnvStep {
                     team,
                     env,

@@ -126,6 +126,9 @@ fn baselines_never_form_groups_nor_record_delta_q() {
             assert!(out.steps.iter().all(|s| s.groups.is_empty()), "{method}");
             for f in out.finished {
                 assert!(f.delta_q[0].delta_q.is_empty(), "{method}");
+                // CommNet's and BiCNet's channel spans the team at every step; DDPG has none.
+                let all = if method == Method::Ddpg { 0.0 } else { 1.0 };
+                assert_eq!(f.comm_rate[0], all, "{method}");
             }
         }
     }

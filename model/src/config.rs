@@ -173,6 +173,11 @@ impl Method {
     pub fn uses_attention(self) -> bool {
         self == Method::Atoc
     }
+
+    /// Whether every agent communicates with its whole team at every step (CommNet, BiCNet).
+    pub fn communicates_with_all(self) -> bool {
+        matches!(self, Method::CommNet | Method::BiCNet)
+    }
 }
 
 impl fmt::Display for Method {
