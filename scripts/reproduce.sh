@@ -25,7 +25,7 @@
 set -euo pipefail
 
 usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
-case "${1:-}" in -h|--help|"") usage ;; esac
+case "${1:-}" in -h|--help) usage ;; "") usage 2 ;; esac
 
 scenario="$1"; shift
 case "$scenario" in

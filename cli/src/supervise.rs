@@ -144,7 +144,8 @@ impl Supervised {
     }
 }
 
-fn spawn_appending(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
+/// Starts `exe args` with its output appended to `log`.
+pub(crate) fn spawn_appending(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
     let out = OpenOptions::new()
         .create(true)
         .append(true)
@@ -154,7 +155,7 @@ fn spawn_appending(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
 }
 
 /// Starts `exe args` with no stdin and both stdout and stderr going to `out`.
-pub(crate) fn spawn_into(exe: &Path, args: &[String], out: File) -> Result<Child> {
+fn spawn_into(exe: &Path, args: &[String], out: File) -> Result<Child> {
     Command::new(exe)
         .args(args)
         .stdin(Stdio::null())

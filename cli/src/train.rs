@@ -115,11 +115,6 @@ fn free_port() -> Result<u16> {
         .port())
 }
 
-fn spawn(exe: &Path, args: &[String], log: &Path) -> Result<Child> {
-    let out = File::create(log).with_context(|| format!("creating {}", log.display()))?;
-    crate::supervise::spawn_into(exe, args, out)
-}
-
 fn spawn_all(
     cfg: &Path,
     dir: &Path,
@@ -140,7 +135,8 @@ fn spawn_all(
     if resume {
         largs.push("--resume".into());
     }
-    let learner = spawn(&exe, &largs, &dir.join("logs/learner.log"))?;
+    // Appended to: a resumed run keeps the log of the runs before it.
+    let learner = crate::supervise::spawn_appending(&exe, &largs, &dir.join("logs/learner.log"))?;
     let mut kids = Children {
         learner,
         actors: Vec::new(),
