@@ -22,8 +22,10 @@ pub struct LearnerSettings {
     pub slack_steps: u64,
     /// Env steps past what the limiter allows (`slack_steps` included) that the learner still
     /// takes; a batch beyond is refused as `over_limit`. Actors that pace themselves overshoot by
-    /// at most about one chunk per env each; a sender that ignores the pace (a flood) is held here,
-    /// so the updates the learner owes stay bounded and paced actors never wait long.
+    /// at most about one chunk per env each, so keep it above actors × envs × `chunk_steps`
+    /// (the default suits up to 8 actors of 4 envs and 25-step chunks); a sender that ignores the
+    /// pace (a flood) is held here, so the updates the learner owes stay bounded and paced actors
+    /// never wait long.
     pub overshoot_steps: u64,
     /// Publish weights after this many updates, or after `publish_every_s`, whichever is first.
     pub publish_every_updates: u64,
