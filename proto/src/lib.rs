@@ -23,12 +23,13 @@ pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
 pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
 pub use secrecy::{ExposeSecret, SecretString};
 pub use session::{
-    BLOCK_WAIT_BEFORE_CLOSE_US, Mode, PEER_DEFAULT_LISTEN, SessionOptions, open_session,
+    BLOCK_WAIT_BEFORE_CLOSE_US, MAX_ZENOH_MESSAGE, Mode, PEER_DEFAULT_LISTEN, SessionOptions,
+    open_session,
 };
 pub use status::{ActorCounts, ActorStatus, EpisodeReport, LearnerStatus};
 pub use transport::{
-    LatestBytes, MessageQueue, Received, STOP_GRACE, alive_actors, close_within, declare_alive,
-    fetch_latest, put_and_store, put_message, put_message_to, put_unless_stopped,
+    LatestBytes, MessageQueue, QUEUE_BYTES, Received, STOP_GRACE, alive_actors, close_within,
+    declare_alive, fetch_latest, put_and_store, put_message, put_message_to, put_unless_stopped,
     reliable_publisher, serve_latest, status_publisher, store_latest, view_publisher,
     wait_for_subscribers, watched,
 };
