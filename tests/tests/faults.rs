@@ -381,32 +381,47 @@ impl Drop for Netns {
     }
 }
 
-#[test]
-fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
-    let _g = serial();
+/// A network namespace and a run whose learner listens on the host side of its veth; `None`
+/// (the test says SKIPPED and returns) where namespaces cannot be made.
+fn netns_run(name: &str, extra: &str) -> Option<(Netns, Run)> {
     let ns = match Netns::create() {
         Ok(ns) => ns,
         Err(e) => {
             eprintln!("SKIPPED: cannot make a network namespace here ({e}); this test did not run");
-            return;
+            return None;
         }
     };
-    let mut run = Run::new("faults-cut", "");
+    let mut run = Run::new(name, extra);
     run.endpoint = format!("tcp/{}:{}", ns.host_ip, free_port());
-    let learner = run.learner(&[]);
-    let a0 = run.actor("a0");
-    let c = run.config.to_str().unwrap().to_string();
+    Some((ns, run))
+}
+
+/// The actor `cut`, inside the namespace, connected to the run's learner.
+fn cut_actor(ns: &Netns, run: &Run, extra: &[&str]) -> Proc {
+    let c = run.config.to_str().unwrap();
     let mut cmd = Command::new("ip");
     cmd.args(["netns", "exec", &ns.name]).arg(atoc_bin()).args([
         "actor",
         "--config",
-        &c,
+        c,
         "--id",
         "cut",
         "--connect",
         &run.endpoint,
     ]);
-    let cut = Proc::spawn("cut", cmd, run.dir.path());
+    cmd.args(extra);
+    Proc::spawn("cut", cmd, run.dir.path())
+}
+
+#[test]
+fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
+    let _g = serial();
+    let Some((ns, run)) = netns_run("faults-cut", "") else {
+        return;
+    };
+    let learner = run.learner(&[]);
+    let a0 = run.actor("a0");
+    let cut = cut_actor(&ns, &run, &[]);
     let mut w = Watch::new(&run);
     let logs = [&learner, &a0, &cut];
     w.until(LONG, "training on both actors", &logs, |w| {
@@ -445,30 +460,11 @@ fn an_actor_whose_link_is_cut_for_10_s_delivers_again_and_training_goes_on() {
 #[test]
 fn a_stop_is_honoured_while_a_put_to_a_cut_link_is_blocked() {
     let _g = serial();
-    let ns = match Netns::create() {
-        Ok(ns) => ns,
-        Err(e) => {
-            eprintln!("SKIPPED: cannot make a network namespace here ({e}); this test did not run");
-            return;
-        }
+    let Some((ns, run)) = netns_run("faults-blocked-put", "slack_steps = 100000000") else {
+        return;
     };
-    let mut run = Run::new("faults-blocked-put", "slack_steps = 100000000");
-    run.endpoint = format!("tcp/{}:{}", ns.host_ip, free_port());
     let learner = run.learner(&[]);
-    let c = run.config.to_str().unwrap().to_string();
-    let mut cmd = Command::new("ip");
-    cmd.args(["netns", "exec", &ns.name]).arg(atoc_bin()).args([
-        "actor",
-        "--config",
-        &c,
-        "--id",
-        "cut",
-        "--connect",
-        &run.endpoint,
-        "--learner-timeout",
-        "600",
-    ]);
-    let cut = Proc::spawn("cut", cmd, run.dir.path());
+    let cut = cut_actor(&ns, &run, &["--learner-timeout", "600"]);
     let mut w = Watch::new(&run);
     w.until(LONG, "training on the actor", &[&learner, &cut], |w| {
         w.last_learner
