@@ -48,24 +48,15 @@ impl Channel {
     pub fn run_wave(&self, x: Tensor<2>, steps: usize, groups: usize) -> Tensor<2> {
         let d_in = x.dims()[1];
         let h = self.hidden();
-        let g4 = 4 * h;
-        let bias = self.bias.val().reshape([2, 1, g4]);
+        let bias = self.bias.val().reshape([2, 1, 4 * h]);
         // All time steps' input projections at once.
         let proj = x.reshape([2, steps * groups, d_in]).matmul(self.w_ih.val()) + bias;
-        let proj = proj.reshape([2, steps, groups, g4]);
         let w_hh = self.w_hh.val();
-        let mut outputs = Vec::with_capacity(steps);
-        let mut state: Option<(Tensor<3>, Tensor<3>)> = None;
-        for t in 0..steps {
-            let mut z: Tensor<3> = proj.clone().narrow(1, t, 1).reshape([2, groups, g4]);
-            if let Some((h_prev, _)) = &state {
-                z = z + h_prev.clone().matmul(w_hh.clone());
-            }
-            let (h_t, c) = cell(z, state.map(|(_, c)| c), h);
-            outputs.push(h_t.clone());
-            state = Some((h_t, c));
-        }
-        Tensor::stack::<4>(outputs, 1).reshape([2 * steps * groups, h])
+        let out = match crate::lstm_wave::run(proj.clone(), w_hh.clone(), steps) {
+            Some(out) => out,
+            None => recurrence(proj, w_hh, steps),
+        };
+        out.reshape([2 * steps * groups, h])
     }
 
     /// Every row as a group of its own (one step from the zero state in each direction), in one
@@ -90,6 +81,27 @@ impl Channel {
         let bwd = out.narrow(0, n, n).select(0, rev_idx);
         Tensor::cat(vec![fwd, bwd], 1).reshape([n, 2 * h])
     }
+}
+
+/// The recurrence of a wave in burn ops, time step by time step: hidden states `[2, rows, H]`
+/// from the input projections `proj` (`[2, rows, 4H]`, rows time-major) and `w_hh`. The
+/// definition crate::lstm_wave's fused op is tested against, and the path of other backends.
+pub(crate) fn recurrence(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Tensor<3> {
+    let [_, rows, g4] = proj.dims();
+    let (groups, h) = (rows / steps, g4 / 4);
+    let proj = proj.reshape([2, steps, groups, g4]);
+    let mut outputs = Vec::with_capacity(steps);
+    let mut state: Option<(Tensor<3>, Tensor<3>)> = None;
+    for t in 0..steps {
+        let mut z: Tensor<3> = proj.clone().narrow(1, t, 1).reshape([2, groups, g4]);
+        if let Some((h_prev, _)) = &state {
+            z = z + h_prev.clone().matmul(w_hh.clone());
+        }
+        let (h_t, c) = cell(z, state.map(|(_, c)| c), h);
+        outputs.push(h_t.clone());
+        state = Some((h_t, c));
+    }
+    Tensor::stack::<4>(outputs, 1).reshape([2, rows, h])
 }
 
 /// One LSTM step's `(h, c)` from the gate pre-activations `z` (`[2, G, 4H]`, gates i, f, g, o)

@@ -9,6 +9,7 @@ pub mod device;
 pub mod grouping;
 pub mod init;
 mod lstm_cell;
+mod lstm_wave;
 pub mod neighbours;
 pub mod nets;
 pub mod plan;

@@ -149,7 +149,7 @@ impl Backward<Flex, 2> for OutputBackward {
 // ---- The kernels on flex tensors -------------------------------------------------------------
 
 /// A contiguous f32 view of `t`, copying only when `t` is strided.
-fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
+pub(crate) fn values(t: &FlexTensor) -> std::borrow::Cow<'_, [f32]> {
     match t.as_slice::<f32>() {
         Some(s) => std::borrow::Cow::Borrowed(s),
         None => std::borrow::Cow::Owned(
@@ -265,7 +265,7 @@ fn by_rows(
 /// compiles once per instruction set (AVX-512, AVX2, baseline) and picks at run time, so the
 /// loops vectorise for the host's widest unit; a closure would be compiled for the baseline
 /// only. Every slice holds whole rows; `z` rows are `4h` wide, the others `h`.
-mod kernels {
+pub(crate) mod kernels {
     use pulp::{Arch, Simd, WithSimd};
 
     /// Declares a kernel: a struct of its slices, its `WithSimd` body, and a function running it.

@@ -1,0 +1,414 @@
+//! A whole wave of the channel's bi-LSTM recurrence as one op with one backward pass.
+//!
+//! Written as burn ops, each time step of a wave is a dozen tensor ops (the `narrow` of its input
+//! projections, the recurrent matmul, an add, the two cell kernels, the output `stack`), each an
+//! allocation and an autodiff node, and in the backward pass every `narrow` adds a zero-filled
+//! tensor as large as the whole wave's projections, so memory traffic grew with the square of
+//! the group size. Here the forward pass runs the recurrence on plain buffers with one `gemm`
+//! per time step, the backward pass is back-propagation through time over the same buffers,
+//! and the two directions run side by side on the compute pool's two threads.
+//!
+//! Shapes: `proj` is `[2, steps * groups, 4H]` (direction, then time-major rows, each row the
+//! gate pre-activations `x·W_ih + b` of one group at one time step, gates i, f, g, o);
+//! `w_hh` is `[2, H, 4H]`. The result is the hidden states, `[2, steps * groups, H]`, in the
+//! same row order. The arithmetic is the channel's step by step: `z_t = proj_t + h_{t-1}·W_hh`
+//! (no recurrent term at t = 0, the zero state), then the fused cell of crate::lstm_cell.
+//!
+//! Only the flex backend takes this path; [`run`] returns `None` elsewhere.
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::{Autodiff, Flex};
+use burn::tensor::{DType, Tensor, TensorData};
+
+use crate::lstm_cell::{kernels, values};
+
+/// The wave's hidden states from its input projections and recurrent weights, or `None` when
+/// the tensors are not f32 flex tensors.
+pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tensor<3>> {
+    type Ad = Autodiff<Flex>;
+    if let (Ok(p), Ok(w)) = (
+        proj.clone().try_into_primitive::<Ad>(),
+        w_hh.clone().try_into_primitive::<Ad>(),
+    ) {
+        if !is_f32(p.primitive()) || !is_f32(w.primitive()) {
+            return None;
+        }
+        let shape = Shape::of(p.primitive(), w.primitive(), steps);
+        let Forward { z, c, h } = forward(&shape, &values(p.primitive()), &values(w.primitive()));
+        let (nz, nh) = (z.len(), h.len());
+        let h = tensor(h, [2, shape.rows(), shape.h]);
+        let out = match WaveBackward
+            .prepare::<NoCheckpointing>([p.node(), w.node()])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => {
+                let saved = Saved {
+                    shape,
+                    w_hh: w.primitive().clone(),
+                    z: tensor(z, [nz]),
+                    c: tensor(c, [nh]),
+                    h: h.clone(),
+                };
+                prep.finish(saved, h)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(h),
+        };
+        return Some(Tensor::from_primitive::<Ad>(out));
+    }
+    let (Ok(p), Ok(w)) = (
+        proj.try_into_primitive::<Flex>(),
+        w_hh.try_into_primitive::<Flex>(),
+    ) else {
+        return None;
+    };
+    if !is_f32(&p) || !is_f32(&w) {
+        return None;
+    }
+    let shape = Shape::of(&p, &w, steps);
+    let fwd = forward(&shape, &values(&p), &values(&w));
+    Some(Tensor::from_primitive::<Flex>(tensor(
+        fwd.h,
+        [2, shape.rows(), shape.h],
+    )))
+}
+
+fn is_f32(t: &FlexTensor) -> bool {
+    t.dtype() == DType::F32
+}
+
+fn tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(data, shape))
+}
+
+/// The sizes of one wave.
+#[derive(Debug, Clone, Copy)]
+struct Shape {
+    steps: usize,
+    groups: usize,
+    h: usize,
+}
+
+impl Shape {
+    fn of(proj: &FlexTensor, w_hh: &FlexTensor, steps: usize) -> Self {
+        let (p, w) = (proj.layout().shape(), w_hh.layout().shape());
+        let h = w[1];
+        assert!(
+            p.num_dims() == 3 && p[0] == 2 && p[2] == 4 * h && w[0] == 2 && w[2] == 4 * h,
+            "wave shapes: proj {p:?}, w_hh {w:?}"
+        );
+        assert!(
+            steps > 0 && p[1] % steps == 0,
+            "{} rows in {steps} steps",
+            p[1]
+        );
+        Self {
+            steps,
+            groups: p[1] / steps,
+            h,
+        }
+    }
+
+    /// Rows per direction.
+    fn rows(&self) -> usize {
+        self.steps * self.groups
+    }
+
+    /// Elements of one direction's `[rows, width]` buffer, and of one time step's rows.
+    fn dir(&self, width: usize) -> usize {
+        self.rows() * width
+    }
+
+    fn step(&self, width: usize) -> usize {
+        self.groups * width
+    }
+}
+
+/// The forward pass's buffers, each direction-major like `proj`: gate pre-activations `z`
+/// (`[2, rows, 4H]`), cell states `c` and hidden states `h` (`[2, rows, H]`).
+struct Forward {
+    z: Vec<f32>,
+    c: Vec<f32>,
+    h: Vec<f32>,
+}
+
+fn forward(s: &Shape, proj: &[f32], w_hh: &[f32]) -> Forward {
+    let mut z = proj.to_vec();
+    let mut c = vec![0f32; 2 * s.dir(s.h)];
+    let mut h = vec![0f32; 2 * s.dir(s.h)];
+    let w = w_hh.split_at(s.h * 4 * s.h);
+    let (z0, z1) = z.split_at_mut(s.dir(4 * s.h));
+    let (c0, c1) = c.split_at_mut(s.dir(s.h));
+    let (h0, h1) = h.split_at_mut(s.dir(s.h));
+    rayon::join(
+        || forward_direction(s, w.0, z0, c0, h0),
+        || forward_direction(s, w.1, z1, c1, h1),
+    );
+    Forward { z, c, h }
+}
+
+/// One direction's recurrence; `z` holds the input projections on entry and the full gate
+/// pre-activations on return.
+fn forward_direction(s: &Shape, w: &[f32], z: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+    let (g, hd) = (s.groups, s.h);
+    let zero = vec![0f32; s.step(hd)];
+    for t in 0..s.steps {
+        let (zs, cs) = (t * s.step(4 * hd), t * s.step(hd));
+        let (h_done, h_t) = h.split_at_mut(cs);
+        if t > 0 {
+            let h_prev = &h_done[cs - s.step(hd)..];
+            // z_t += h_{t-1} · W_hh: [G, H] × [H, 4H].
+            matmul(
+                &mut z[zs..zs + s.step(4 * hd)],
+                (g, 4 * hd, hd),
+                (h_prev, hd, 1),
+                (w, 4 * hd, 1),
+            );
+        }
+        let (c_done, c_t) = c.split_at_mut(cs);
+        let c_prev = if t > 0 {
+            &c_done[cs - s.step(hd)..]
+        } else {
+            &zero[..]
+        };
+        let z_t = &z[zs..zs + s.step(4 * hd)];
+        let c_t = &mut c_t[..s.step(hd)];
+        kernels::state_forward(z_t, c_prev, c_t, hd);
+        kernels::output_forward(z_t, c_t, &mut h_t[..s.step(hd)], hd);
+    }
+}
+
+/// What the backward pass reads: the forward buffers and the recurrent weights.
+#[derive(Debug, Clone)]
+struct Saved {
+    shape: Shape,
+    w_hh: FlexTensor,
+    z: FlexTensor,
+    c: FlexTensor,
+    h: FlexTensor,
+}
+
+#[derive(Debug)]
+struct WaveBackward;
+
+impl Backward<Flex, 2> for WaveBackward {
+    type State = Saved;
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let saved = &ops.state;
+        let s = saved.shape;
+        let dh = grads.consume::<Flex>(&ops.node);
+        let (dz, dw) = backward(
+            &s,
+            &values(&saved.w_hh),
+            &values(&saved.z),
+            &values(&saved.c),
+            &values(&saved.h),
+            &values(&dh),
+        );
+        let [p_proj, p_w] = ops.parents;
+        if let Some(p) = p_w {
+            grads.register::<Flex>(p.id, tensor(dw, [2, s.h, 4 * s.h]));
+        }
+        if let Some(p) = p_proj {
+            grads.register::<Flex>(p.id, tensor(dz, [2, s.rows(), 4 * s.h]));
+        }
+    }
+}
+
+/// Back-propagation through time: `(d proj, d W_hh)` from the gradient of the hidden states.
+fn backward(
+    s: &Shape,
+    w_hh: &[f32],
+    z: &[f32],
+    c: &[f32],
+    h: &[f32],
+    dh: &[f32],
+) -> (Vec<f32>, Vec<f32>) {
+    let mut dz = vec![0f32; z.len()];
+    let mut dw = vec![0f32; w_hh.len()];
+    let (nz, nh, nw) = (s.dir(4 * s.h), s.dir(s.h), s.h * 4 * s.h);
+    let (dz0, dz1) = dz.split_at_mut(nz);
+    let (dw0, dw1) = dw.split_at_mut(nw);
+    let part = |d: usize| Direction {
+        w: &w_hh[d * nw..(d + 1) * nw],
+        z: &z[d * nz..(d + 1) * nz],
+        c: &c[d * nh..(d + 1) * nh],
+        h: &h[d * nh..(d + 1) * nh],
+        dh: &dh[d * nh..(d + 1) * nh],
+    };
+    let (a, b) = (part(0), part(1));
+    rayon::join(
+        || backward_direction(s, &a, dz0, dw0),
+        || backward_direction(s, &b, dz1, dw1),
+    );
+    (dz, dw)
+}
+
+/// One direction's saved buffers and incoming gradient.
+struct Direction<'a> {
+    w: &'a [f32],
+    z: &'a [f32],
+    c: &'a [f32],
+    h: &'a [f32],
+    dh: &'a [f32],
+}
+
+fn backward_direction(s: &Shape, d: &Direction, dz: &mut [f32], dw: &mut [f32]) {
+    let (g, hd) = (s.groups, s.h);
+    let (n, n4) = (s.step(hd), s.step(4 * hd));
+    let zero = vec![0f32; n];
+    // Gradients flowing into step t from step t + 1: through h (dh_next) and through c (dc_next).
+    let mut dh_next = vec![0f32; n];
+    let mut dc_next = vec![0f32; n];
+    let mut dh_t = vec![0f32; n];
+    let mut dc_t = vec![0f32; n];
+    for t in (0..s.steps).rev() {
+        let (lo, lo4) = (t * n, t * n4);
+        for ((x, &a), &b) in dh_t.iter_mut().zip(&d.dh[lo..lo + n]).zip(&dh_next) {
+            *x = a + b;
+        }
+        let z_t = &d.z[lo4..lo4 + n4];
+        let dz_t = &mut dz[lo4..lo4 + n4];
+        kernels::output_backward(z_t, &d.c[lo..lo + n], &dh_t, dz_t, &mut dc_t, hd);
+        for (x, &b) in dc_t.iter_mut().zip(&dc_next) {
+            *x += b;
+        }
+        let c_prev = if t > 0 { &d.c[lo - n..lo] } else { &zero[..] };
+        kernels::state_backward(z_t, c_prev, &dc_t, dz_t, &mut dc_next, hd);
+        if t > 0 {
+            // dh_{t-1} = dz_t · W_hhᵀ: [G, 4H] × [4H, H].
+            dh_next.fill(0.0);
+            matmul(
+                &mut dh_next,
+                (g, hd, 4 * hd),
+                (dz_t, 4 * hd, 1),
+                (d.w, 1, 4 * hd),
+            );
+        }
+    }
+    if s.steps > 1 {
+        // dW_hh = Σ_t h_{t-1}ᵀ · dz_t, all steps at once: [H, R] × [R, 4H], R = (steps-1)·G.
+        let r = (s.steps - 1) * g;
+        matmul(
+            dw,
+            (hd, 4 * hd, r),
+            (&d.h[..r * hd], 1, hd),
+            (&dz[n4..], 4 * hd, 1),
+        );
+    }
+}
+
+/// `dst += a · b` for a row-major `dst` of `m × n`, with `a` (`m × k`) and `b` (`k × n`) given
+/// as (slice, row stride, column stride), on the calling thread.
+#[allow(unsafe_code)] // gemm, burn-flex's own kernel, has no safe entry point
+fn matmul(
+    dst: &mut [f32],
+    (m, n, k): (usize, usize, usize),
+    (a, a_rs, a_cs): (&[f32], usize, usize),
+    (b, b_rs, b_cs): (&[f32], usize, usize),
+) {
+    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
+    if m == 0 || n == 0 || k == 0 {
+        return;
+    }
+    assert!(dst.len() >= m * n, "dst of {} for {m}×{n}", dst.len());
+    assert!(last(m, k, a_rs, a_cs) < a.len(), "lhs out of bounds");
+    assert!(last(k, n, b_rs, b_cs) < b.len(), "rhs out of bounds");
+    let stride = |x: usize| x as isize;
+    // SAFETY: every index gemm reads or writes is inside the slices (checked above), `dst` is
+    // borrowed mutably and does not alias `a` or `b`.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            stride(n),
+            true,
+            a.as_ptr(),
+            stride(a_cs),
+            stride(a_rs),
+            b.as_ptr(),
+            stride(b_cs),
+            stride(b_rs),
+            1.0f32,
+            1.0f32,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use burn::tensor::{Device, Tensor, TensorData};
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    use crate::channel::recurrence;
+
+    fn random(rng: &mut StdRng, dims: [usize; 3], scale: f32, dev: &Device) -> Tensor<3> {
+        let n = dims.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| rng.random_range(-scale..scale)).collect();
+        Tensor::from_data(TensorData::new(v, dims), dev)
+    }
+
+    fn max_diff(a: Tensor<3>, b: Tensor<3>) -> f32 {
+        (a - b).abs().max().into_scalar::<f32>()
+    }
+
+    /// Values and the gradients of both inputs against the step-by-step recurrence in burn ops,
+    /// for one step (no recurrent term), short and long waves, with saturating gates.
+    #[test]
+    fn fused_wave_matches_the_step_by_step_recurrence_forward_and_backward() {
+        let dev = Device::flex().autodiff();
+        let mut rng = StdRng::seed_from_u64(11);
+        for (steps, groups, h) in [(1, 70, 16), (3, 5, 8), (7, 40, 64)] {
+            let rows = steps * groups;
+            let proj = random(&mut rng, [2, rows, 4 * h], 6.0, &dev).require_grad();
+            let w_hh = random(&mut rng, [2, h, 4 * h], 0.5, &dev).require_grad();
+            let weight = random(&mut rng, [2, rows, h], 1.0, &dev);
+
+            let fused = super::run(proj.clone(), w_hh.clone(), steps).expect("flex autodiff");
+            let reference = recurrence(proj.clone(), w_hh.clone(), steps);
+            let d = max_diff(fused.clone(), reference.clone());
+            assert!(d < 1e-5, "{steps}×{groups}, H {h}: values differ by {d}");
+
+            let gf = (fused * weight.clone()).sum().backward();
+            let gr = (reference * weight.clone()).sum().backward();
+            for (name, t) in [("proj", &proj), ("w_hh", &w_hh)] {
+                let a = t.grad(&gf).expect(name);
+                let Some(b) = t.grad(&gr) else {
+                    // One step: the reference never touches w_hh, the fused gradient is zero.
+                    assert_eq!(a.abs().max().into_scalar::<f32>(), 0.0, "{name}");
+                    continue;
+                };
+                let scale = b.clone().abs().max().into_scalar::<f32>().max(1.0);
+                let d = max_diff(a, b) / scale;
+                assert!(
+                    d < 1e-5,
+                    "{steps}×{groups}, H {h}: d/d {name} differs by {d}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn plain_flex_takes_the_fused_path_and_equals_the_autodiff_one() {
+        let mut rng = StdRng::seed_from_u64(12);
+        let plain = Device::flex();
+        let proj = random(&mut rng, [2, 12, 32], 3.0, &plain);
+        let w_hh = random(&mut rng, [2, 8, 32], 0.5, &plain);
+        let a = super::run(proj.clone(), w_hh.clone(), 4).expect("plain flex");
+        let b = super::run(proj.autodiff(), w_hh.autodiff(), 4).expect("autodiff flex");
+        assert_eq!(a.into_data(), b.into_data());
+    }
+}
