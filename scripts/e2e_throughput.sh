@@ -17,10 +17,12 @@ name = sys.argv[1]
 rows = [json.loads(l) for l in open(f"{name}/metrics.jsonl") if '"interval"' in l]
 ups = [r["updates_per_s"] for r in rows if r["updates_per_s"] > 0]
 oh = [r["overhead_share"] for r in rows if r["updates_per_s"] > 0]
+wait = [r["actors_waiting"] for r in rows if r.get("actors_waiting") is not None]
 print(f"{name}: intervals {len(rows)}, updates {rows[-1]['updates'] if rows else 0}, "
       f"updates/s median {statistics.median(ups):.3f} (after warm-up, {len(ups)} intervals), "
       f"overhead median {statistics.median(oh):.4f} max {max(oh):.4f}, "
-      f"agent_steps/s mean {statistics.mean(r['agent_steps_per_s'] for r in rows):.0f}")
+      f"agent_steps/s mean {statistics.mean(r['agent_steps_per_s'] for r in rows):.0f}, "
+      f"actors waiting {statistics.mean(wait) if wait else float('nan'):.3f} of statuses")
 for l in open(f"{name}.ps"):
     print("  ", l.rstrip()[:160])
 PY

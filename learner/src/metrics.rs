@@ -70,6 +70,9 @@ pub struct IntervalLine {
     pub rejected: u64,
     /// Share of loop time spent outside updates (decode, replay, publishing).
     pub overhead_share: f64,
+    /// Share of the interval's actor statuses (about one per actor and second) that said the
+    /// actor was held back by the samples-per-insert limiter; `null` without statuses.
+    pub actors_waiting: Option<f64>,
 }
 
 impl MetricsLog {

@@ -121,6 +121,9 @@ struct Timing {
     start: Instant,
     update_time: Duration,
     idle_time: Duration,
+    /// Actor statuses received, and those that said the actor was held back by the limiter.
+    statuses: u64,
+    waiting: u64,
 }
 
 impl Timing {
@@ -129,6 +132,8 @@ impl Timing {
             start: Instant::now(),
             update_time: Duration::ZERO,
             idle_time: Duration::ZERO,
+            statuses: 0,
+            waiting: 0,
         }
     }
 
@@ -348,6 +353,8 @@ impl Learner {
     fn log_episodes(&mut self, m: Received<ActorStatus>) -> Result<()> {
         let time_s = self.started.elapsed().as_secs_f64();
         let updates = self.core.counters().updates;
+        self.timing.statuses += 1;
+        self.timing.waiting += u64::from(m.msg.waiting);
         for ep in &m.msg.finished {
             let total = self.episodes_seen.entry(ep.team.clone()).or_default();
             *total += 1;
@@ -457,6 +464,8 @@ impl Learner {
             policy_lag: iv.lag_sum / iv.lag_n.max(1) as f64,
             rejected,
             overhead_share: overhead_share(secs, timing.update_time, timing.idle_time),
+            actors_waiting: (timing.statuses > 0)
+                .then(|| timing.waiting as f64 / timing.statuses as f64),
         };
         self.metrics.write(&line)?;
         self.losses = [
