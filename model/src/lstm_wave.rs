@@ -30,6 +30,9 @@ use crate::lstm_cell::{kernels, values};
 /// the tensors are not f32 flex tensors.
 pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tensor<3>> {
     type Ad = Autodiff<Flex>;
+    if reference_requested() {
+        return None;
+    }
     if let (Ok(p), Ok(w)) = (
         proj.clone().try_into_primitive::<Ad>(),
         w_hh.clone().try_into_primitive::<Ad>(),
@@ -75,6 +78,14 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
         fwd.h,
         [2, shape.rows(), shape.h],
     )))
+}
+
+/// `ATOC_REFERENCE_CHANNEL=1` in the environment makes the channel run its recurrence in burn
+/// ops, step by step: the same arithmetic as before this op existed, so a benchmark can measure
+/// both paths in one binary on one host (docs/performance.md). Read once per process.
+fn reference_requested() -> bool {
+    static REFERENCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *REFERENCE.get_or_init(|| std::env::var_os("ATOC_REFERENCE_CHANNEL").is_some_and(|v| v == "1"))
 }
 
 fn is_f32(t: &FlexTensor) -> bool {
