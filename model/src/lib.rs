@@ -5,7 +5,9 @@
 pub mod channel;
 pub mod config;
 pub mod delta_q;
+mod dense;
 pub mod device;
+mod fused;
 pub mod grouping;
 pub mod init;
 mod lstm_cell;

@@ -24,13 +24,14 @@ use burn::backend::flex::FlexTensor;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::{DType, Tensor, TensorData};
 
+use crate::fused::{Operand, gemm_into};
 use crate::lstm_cell::{kernels, values};
 
 /// The wave's hidden states from its input projections and recurrent weights, or `None` when
 /// the tensors are not f32 flex tensors.
 pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tensor<3>> {
     type Ad = Autodiff<Flex>;
-    if reference_requested() {
+    if crate::fused::reference_requested() {
         return None;
     }
     if let (Ok(p), Ok(w)) = (
@@ -78,14 +79,6 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
         fwd.h,
         [2, shape.rows(), shape.h],
     )))
-}
-
-/// `ATOC_REFERENCE_CHANNEL=1` in the environment makes the channel run its recurrence in burn
-/// ops, step by step: the same arithmetic as before this op existed, so a benchmark can measure
-/// both paths in one binary on one host (docs/performance.md). Read once per process.
-fn reference_requested() -> bool {
-    static REFERENCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *REFERENCE.get_or_init(|| std::env::var_os("ATOC_REFERENCE_CHANNEL").is_some_and(|v| v == "1"))
 }
 
 fn is_f32(t: &FlexTensor) -> bool {
@@ -173,12 +166,12 @@ fn forward_direction(s: &Shape, w: &[f32], z: &mut [f32], c: &mut [f32], h: &mut
         if t > 0 {
             let h_prev = &h_done[cs - s.step(hd)..];
             // z_t += h_{t-1} · W_hh: [G, H] × [H, 4H].
-            matmul(
-                &mut z[zs..zs + s.step(4 * hd)],
-                (g, 4 * hd, hd),
-                (h_prev, hd, 1),
-                (w, 4 * hd, 1),
+            let z_t = &mut z[zs..zs + s.step(4 * hd)];
+            let (h_prev, w) = (
+                Operand::row_major(h_prev, hd),
+                Operand::row_major(w, 4 * hd),
             );
+            gemm_into(z_t, (g, 4 * hd, hd), h_prev, w, true);
         }
         let (c_done, c_t) = c.split_at_mut(cs);
         let c_prev = if t > 0 {
@@ -293,67 +286,23 @@ fn backward_direction(s: &Shape, d: &Direction, dz: &mut [f32], dw: &mut [f32]) 
         kernels::state_backward(z_t, c_prev, &dc_t, dz_t, &mut dc_next, hd);
         if t > 0 {
             // dh_{t-1} = dz_t · W_hhᵀ: [G, 4H] × [4H, H].
-            dh_next.fill(0.0);
-            matmul(
-                &mut dh_next,
-                (g, hd, 4 * hd),
-                (dz_t, 4 * hd, 1),
-                (d.w, 1, 4 * hd),
+            let (dz_t, w) = (
+                Operand::row_major(dz_t, 4 * hd),
+                Operand::transposed(d.w, 4 * hd),
             );
+            gemm_into(&mut dh_next, (g, hd, 4 * hd), dz_t, w, false);
         }
     }
     if s.steps > 1 {
         // dW_hh = Σ_t h_{t-1}ᵀ · dz_t, all steps at once: [H, R] × [R, 4H], R = (steps-1)·G.
         let r = (s.steps - 1) * g;
-        matmul(
+        let h_prev = Operand::transposed(&d.h[..r * hd], hd);
+        gemm_into(
             dw,
             (hd, 4 * hd, r),
-            (&d.h[..r * hd], 1, hd),
-            (&dz[n4..], 4 * hd, 1),
-        );
-    }
-}
-
-/// `dst += a · b` for a row-major `dst` of `m × n`, with `a` (`m × k`) and `b` (`k × n`) given
-/// as (slice, row stride, column stride), on the calling thread.
-#[allow(unsafe_code)] // gemm, burn-flex's own kernel, has no safe entry point
-fn matmul(
-    dst: &mut [f32],
-    (m, n, k): (usize, usize, usize),
-    (a, a_rs, a_cs): (&[f32], usize, usize),
-    (b, b_rs, b_cs): (&[f32], usize, usize),
-) {
-    let last = |rows: usize, cols: usize, rs: usize, cs: usize| (rows - 1) * rs + (cols - 1) * cs;
-    if m == 0 || n == 0 || k == 0 {
-        return;
-    }
-    assert!(dst.len() >= m * n, "dst of {} for {m}×{n}", dst.len());
-    assert!(last(m, k, a_rs, a_cs) < a.len(), "lhs out of bounds");
-    assert!(last(k, n, b_rs, b_cs) < b.len(), "rhs out of bounds");
-    let stride = |x: usize| x as isize;
-    // SAFETY: every index gemm reads or writes is inside the slices (checked above), `dst` is
-    // borrowed mutably and does not alias `a` or `b`.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            stride(n),
-            true,
-            a.as_ptr(),
-            stride(a_cs),
-            stride(a_rs),
-            b.as_ptr(),
-            stride(b_cs),
-            stride(b_rs),
-            1.0f32,
-            1.0f32,
+            h_prev,
+            Operand::row_major(&dz[n4..], 4 * hd),
             false,
-            false,
-            false,
-            gemm::Parallelism::None,
         );
     }
 }

@@ -8,6 +8,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::channel::Channel;
 use crate::config::{LoneRule, ModelConfig};
+use crate::dense::linear_relu;
 use crate::grouping::Group;
 use crate::init::ParamInit;
 use crate::neighbours::NeighbourInput;
@@ -96,7 +97,7 @@ impl ActorNet {
 
     /// `h = μ_I(o)`, `[B, thought]`.
     pub fn thoughts(&self, obs: Tensor<2>) -> Tensor<2> {
-        relu(self.encoder.l2.forward(relu(self.encoder.l1.forward(obs))))
+        linear_relu(&self.encoder.l2, linear_relu(&self.encoder.l1, obs))
     }
 
     /// `h̃` for every row, `[B, thought]`; rows in no group get [`Self::alone`].
@@ -176,8 +177,8 @@ impl ActorNet {
     /// `a = μ_II(h, h̃)`, `[B, act]`.
     pub fn policy(&self, h: Tensor<2>, h_tilde: Tensor<2>) -> Tensor<2> {
         let x = Tensor::cat(vec![h, h_tilde], 1);
-        let x = relu(self.policy.l1.forward(x));
-        let x = relu(self.policy.l2.forward(x));
+        let x = linear_relu(&self.policy.l1, x);
+        let x = linear_relu(&self.policy.l2, x);
         tanh(self.policy.l3.forward(x))
     }
 
@@ -238,8 +239,8 @@ impl Critic {
                 Tensor::cat(vec![obs, act, nb.obs, nb.act, nb.mask], 1)
             }
         };
-        let x = relu(self.l1.forward(x));
-        let x = relu(self.l2.forward(x));
+        let x = linear_relu(&self.l1, x);
+        let x = linear_relu(&self.l2, x);
         self.l3.forward(x)
     }
 }
@@ -260,7 +261,7 @@ impl Attention {
 
     /// Pre-sigmoid scores, `[B, 1]` (train with BCE-with-logits for numerical stability).
     pub fn logits(&self, h: Tensor<2>) -> Tensor<2> {
-        self.l2.forward(relu(self.l1.forward(h)))
+        self.l2.forward(linear_relu(&self.l1, h))
     }
 
     /// Communication probabilities `p`, `[B, 1]`.
