@@ -146,11 +146,10 @@ impl Backward<Flex, 3> for DenseReluBackward {
         // dz = dout where the unit was active; one pass, the bias gradient summed along.
         let mut dz = values(&dout).into_owned();
         let out = values(&s.out);
+        // A select, not a conditional store, so the loop compiles to vector compare-and-mask.
         let mask = |dz: &mut [f32], out: &[f32]| {
             for (d, &o) in dz.iter_mut().zip(out) {
-                if o <= 0.0 {
-                    *d = 0.0;
-                }
+                *d = if o > 0.0 { *d } else { 0.0 };
             }
         };
         if dz.len() < 1 << 15 {
