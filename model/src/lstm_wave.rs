@@ -148,11 +148,24 @@ fn forward(s: &Shape, proj: &[f32], w_hh: &[f32]) -> Forward {
     let (z0, z1) = z.split_at_mut(s.dir(4 * s.h));
     let (c0, c1) = c.split_at_mut(s.dir(s.h));
     let (h0, h1) = h.split_at_mut(s.dir(s.h));
-    rayon::join(
+    side_by_side(
+        s,
         || forward_direction(s, w.0, z0, c0, h0),
         || forward_direction(s, w.1, z1, c1, h1),
     );
     Forward { z, c, h }
+}
+
+/// Runs the two directions' jobs on the compute pool's two threads, or one after the other when
+/// the wave is as small as a rollout's, where handing a job over costs more than it saves.
+fn side_by_side(s: &Shape, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
+    const PARALLEL_MIN: usize = 1 << 14;
+    if s.dir(4 * s.h) < PARALLEL_MIN {
+        a();
+        b();
+    } else {
+        rayon::join(a, b);
+    }
 }
 
 /// One direction's recurrence; `z` holds the input projections on entry and the full gate
@@ -246,7 +259,8 @@ fn backward(
         dh: &dh[d * nh..(d + 1) * nh],
     };
     let (a, b) = (part(0), part(1));
-    rayon::join(
+    side_by_side(
+        s,
         || backward_direction(s, &a, dz0, dw0),
         || backward_direction(s, &b, dz1, dw1),
     );
