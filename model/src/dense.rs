@@ -21,7 +21,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::fused::{Operand, gemm_into};
+use crate::fused::{Operand, gemm_into, product};
 use crate::lstm_cell::values;
 
 /// `relu(x·W + b)` for a `[rows, d_in]` input.
@@ -170,28 +170,14 @@ impl Backward<Flex, 3> for DenseReluBackward {
         }
         if let Some(p) = pw {
             // dW = xᵀ · dz: [d_in, rows] × [rows, d_out].
-            let xv = values(&s.x);
-            let mut dw = vec![0f32; d_in * d_out];
-            gemm_into(
-                &mut dw,
-                (d_in, d_out, rows),
-                Operand::transposed(&xv, d_in),
-                Operand::row_major(&dz, d_out),
-                false,
-            );
+            let (x, dz) = (values(&s.x), Operand::row_major(&dz, d_out));
+            let dw = product((d_in, d_out, rows), Operand::transposed(&x, d_in), dz);
             grads.register::<Flex>(p.id, tensor(dw, [d_in, d_out]));
         }
         if let Some(p) = px {
             // dx = dz · Wᵀ: [rows, d_out] × [d_out, d_in].
-            let wv = values(&s.w);
-            let mut dx = vec![0f32; rows * d_in];
-            gemm_into(
-                &mut dx,
-                (rows, d_in, d_out),
-                Operand::row_major(&dz, d_out),
-                Operand::transposed(&wv, d_out),
-                false,
-            );
+            let (w, dz) = (values(&s.w), Operand::row_major(&dz, d_out));
+            let dx = product((rows, d_in, d_out), dz, Operand::transposed(&w, d_out));
             grads.register::<Flex>(p.id, tensor(dx, [rows, d_in]));
         }
     }

@@ -99,3 +99,10 @@ pub(crate) fn gemm_into(
         );
     }
 }
+
+/// `a · b` as a fresh row-major `m × n` matrix.
+pub(crate) fn product(dims: (usize, usize, usize), a: Operand, b: Operand) -> Vec<f32> {
+    let mut out = vec![0f32; dims.0 * dims.1];
+    gemm_into(&mut out, dims, a, b, false);
+    out
+}
