@@ -97,8 +97,9 @@ fn forward(x: &FlexTensor, w: &FlexTensor, b: &FlexTensor) -> FlexTensor {
     let (rows, d_in, d_out) = dims(x, w);
     let (xv, wv, bv) = (values(x), values(w), values(b));
     assert_eq!(bv.len(), d_out, "bias of {} for {d_out} outputs", bv.len());
-    let mut out = vec![0f32; rows * d_out];
-    by_rows(&mut out, d_out, |r| r.copy_from_slice(&bv));
+    // The bias rows, written once (a zero fill first would be one more pass over the output).
+    let mut out = Vec::with_capacity(rows * d_out);
+    (0..rows).for_each(|_| out.extend_from_slice(&bv));
     gemm_into(
         &mut out,
         (rows, d_out, d_in),
@@ -168,16 +169,19 @@ impl Backward<Flex, 3> for DenseReluBackward {
             }
             grads.register::<Flex>(p.id, FlexTensor::from_data(TensorData::new(db, [d_out])));
         }
-        if let Some(p) = pw {
-            // dW = xᵀ · dz: [d_in, rows] × [rows, d_out].
-            let (x, dz) = (values(&s.x), Operand::row_major(&dz, d_out));
-            let dw = product((d_in, d_out, rows), Operand::transposed(&x, d_in), dz);
+        // dW = xᵀ · dz: [d_in, rows] × [rows, d_out]; dx = dz · Wᵀ: [rows, d_out] × [d_out, d_in].
+        // Independent, so side by side: each alone is too small to keep both cores busy.
+        let (x, w) = (values(&s.x), values(&s.w));
+        let dz = Operand::row_major(&dz, d_out);
+        let (want_w, want_x) = (pw.is_some(), px.is_some());
+        let dw = || want_w.then(|| product((d_in, d_out, rows), Operand::transposed(&x, d_in), dz));
+        let dx =
+            || want_x.then(|| product((rows, d_in, d_out), dz, Operand::transposed(&w, d_out)));
+        let (dw, dx) = rayon::join(dw, dx);
+        if let (Some(p), Some(dw)) = (pw, dw) {
             grads.register::<Flex>(p.id, tensor(dw, [d_in, d_out]));
         }
-        if let Some(p) = px {
-            // dx = dz · Wᵀ: [rows, d_out] × [d_out, d_in].
-            let (w, dz) = (values(&s.w), Operand::row_major(&dz, d_out));
-            let dx = product((rows, d_in, d_out), dz, Operand::transposed(&w, d_out));
+        if let (Some(p), Some(dx)) = (px, dx) {
             grads.register::<Flex>(p.id, tensor(dx, [rows, d_in]));
         }
     }

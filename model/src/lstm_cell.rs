@@ -320,19 +320,53 @@ pub(crate) mod kernels {
             let (zf, zg) = rest.split_at(h);
             let (dzi, rest) = dzr.split_at_mut(h);
             let (dzf, rest) = rest.split_at_mut(h);
-            let dzg = &mut rest[..h];
-            // Every slice exactly h long, so the loop carries no bounds checks and vectorises.
-            let (zg, pr, gr, dpr) = (&zg[..h], &pr[..h], &gr[..h], &mut dpr[..h]);
-            for k in 0..h {
-                let (i, f, g) = (sigmoid(zi[k]), sigmoid(zf[k]), tanh(zg[k]));
-                let d = gr[k];
-                dzi[k] = d * g * i * (1.0 - i);
-                dzf[k] = d * pr[k] * f * (1.0 - f);
-                dzg[k] = d * i * (1.0 - g * g);
-                dpr[k] = d * f;
-            }
+            let (zg, dzg) = (&zg[..h], &mut rest[..h]);
+            state_backward_row(zi, zf, zg, pr, gr, dzi, dzf, dzg, dpr, Activate::Yes);
         }
     });
+
+    /// Whether a row kernel's gate inputs are pre-activations (σ and tanh to apply) or the
+    /// activations themselves, kept from the forward pass.
+    #[derive(Clone, Copy, PartialEq)]
+    pub enum Activate {
+        Yes,
+        Kept,
+    }
+
+    /// One row of the cell state's backward pass: `(dz_i, dz_f, dz_g, dc_prev)` from the gates
+    /// `i, f, g`, `c_prev` and `dc`. Every slice is a parameter of its own, which is what lets
+    /// the compiler vectorise the loop: it may assume parameters do not overlap, while slices
+    /// held in a struct or an array need a run-time overlap check per pair (here 26), more than
+    /// LLVM emits, and the loop stayed scalar (7 % of an update's samples, measured with perf).
+    #[allow(clippy::too_many_arguments)] // one slice per stream, see above
+    #[inline(always)]
+    fn state_backward_row(
+        zi: &[f32],
+        zf: &[f32],
+        zg: &[f32],
+        pr: &[f32],
+        gr: &[f32],
+        dzi: &mut [f32],
+        dzf: &mut [f32],
+        dzg: &mut [f32],
+        dpr: &mut [f32],
+        act: Activate,
+    ) {
+        let h = pr.len();
+        let (zi, zf, zg, gr) = (&zi[..h], &zf[..h], &zg[..h], &gr[..h]);
+        let (dzi, dzf, dzg, dpr) = (&mut dzi[..h], &mut dzf[..h], &mut dzg[..h], &mut dpr[..h]);
+        for k in 0..h {
+            let (i, f, g) = match act {
+                Activate::Yes => (sigmoid(zi[k]), sigmoid(zf[k]), tanh(zg[k])),
+                Activate::Kept => (zi[k], zf[k], zg[k]),
+            };
+            let d = gr[k];
+            dzi[k] = d * g * i * (1.0 - i);
+            dzf[k] = d * pr[k] * f * (1.0 - f);
+            dzg[k] = d * i * (1.0 - g * g);
+            dpr[k] = d * f;
+        }
+    }
 
     kernel!(output_backward, OutputBackwardRows {
         z: &'a [f32], c: &'a [f32], dh: &'a [f32], dz: &'a mut [f32], dc: &'a mut [f32], h: usize
@@ -349,6 +383,87 @@ pub(crate) mod kernels {
                 dzo[k] = d * t * o * (1.0 - o);
                 dcr[k] = d * o * (1.0 - t * t);
             }
+        }
+    });
+
+    // The channel wave's kernels (crate::lstm_wave). Its forward pass keeps the activated
+    // gates `a = [σ(z_i) | σ(z_f) | tanh(z_g) | σ(z_o)]` (over `z`, in place) and `tanh(c)`, so
+    // its backward pass evaluates no `exp`; every value is the one the kernels above compute.
+
+    kernel!(cell_forward_keeping_gates, CellForwardRows {
+        z: &'a mut [f32], cp: &'a [f32], c: &'a mut [f32], tc: &'a mut [f32], out: &'a mut [f32],
+        h: usize
+    }, {
+        let rows = z.chunks_exact_mut(4 * h).zip(cp.chunks_exact(h));
+        let outs = c.chunks_exact_mut(h).zip(tc.chunks_exact_mut(h)).zip(out.chunks_exact_mut(h));
+        for ((zr, pr), ((cr, tr), or)) in rows.zip(outs) {
+            let (zi, rest) = zr.split_at_mut(h);
+            let (zf, rest) = rest.split_at_mut(h);
+            let (zg, zo) = rest.split_at_mut(h);
+            cell_forward_row(zi, zf, zg, zo, pr, cr, tr, or);
+        }
+    });
+
+    /// One row of the wave's forward step: activates the gates in place, then `c`, `tanh(c)`
+    /// and `h` (one parameter per slice, as in [`state_backward_row`]).
+    #[allow(clippy::too_many_arguments)] // one slice per stream
+    #[inline(always)]
+    fn cell_forward_row(
+        zi: &mut [f32],
+        zf: &mut [f32],
+        zg: &mut [f32],
+        zo: &mut [f32],
+        pr: &[f32],
+        cr: &mut [f32],
+        tr: &mut [f32],
+        or: &mut [f32],
+    ) {
+        let h = pr.len();
+        let (zi, zf, zg, zo) = (&mut zi[..h], &mut zf[..h], &mut zg[..h], &mut zo[..h]);
+        let (cr, tr, or) = (&mut cr[..h], &mut tr[..h], &mut or[..h]);
+        for k in 0..h {
+            let (i, f, g, o) = (sigmoid(zi[k]), sigmoid(zf[k]), tanh(zg[k]), sigmoid(zo[k]));
+            let c = f * pr[k] + i * g;
+            let t = tanh(c);
+            (zi[k], zf[k], zg[k], zo[k]) = (i, f, g, o);
+            (cr[k], tr[k], or[k]) = (c, t, o * t);
+        }
+    }
+
+    kernel!(output_backward_from_gates, OutputBackwardKept {
+        a: &'a [f32], tc: &'a [f32], dh: &'a [f32], dz: &'a mut [f32], dc: &'a mut [f32], h: usize
+    }, {
+        let ins = a.chunks_exact(4 * h).zip(tc.chunks_exact(h)).zip(dh.chunks_exact(h));
+        let outs = dz.chunks_exact_mut(4 * h).zip(dc.chunks_exact_mut(h));
+        for (((ar, tr), gr), (dzr, dcr)) in ins.zip(outs) {
+            output_backward_row(&ar[3 * h..], tr, gr, &mut dzr[3 * h..], dcr);
+        }
+    });
+
+    /// `(dz_o, dc)` of one row from `o = σ(z_o)`, `tanh(c)` and `dh`.
+    #[inline(always)]
+    fn output_backward_row(o: &[f32], t: &[f32], gr: &[f32], dzo: &mut [f32], dcr: &mut [f32]) {
+        let h = t.len();
+        let (o, gr, dzo, dcr) = (&o[..h], &gr[..h], &mut dzo[..h], &mut dcr[..h]);
+        for k in 0..h {
+            let d = gr[k];
+            dzo[k] = d * t[k] * o[k] * (1.0 - o[k]);
+            dcr[k] = d * o[k] * (1.0 - t[k] * t[k]);
+        }
+    }
+
+    kernel!(state_backward_from_gates, StateBackwardKept {
+        a: &'a [f32], cp: &'a [f32], dc: &'a [f32], dz: &'a mut [f32], dcp: &'a mut [f32], h: usize
+    }, {
+        let ins = a.chunks_exact(4 * h).zip(cp.chunks_exact(h)).zip(dc.chunks_exact(h));
+        let outs = dz.chunks_exact_mut(4 * h).zip(dcp.chunks_exact_mut(h));
+        for (((ar, pr), gr), (dzr, dpr)) in ins.zip(outs) {
+            let (ai, rest) = ar.split_at(h);
+            let (af, ag) = rest.split_at(h);
+            let (dzi, rest) = dzr.split_at_mut(h);
+            let (dzf, rest) = rest.split_at_mut(h);
+            let (ag, dzg) = (&ag[..h], &mut rest[..h]);
+            state_backward_row(ai, af, ag, pr, gr, dzi, dzf, dzg, dpr, Activate::Kept);
         }
     });
 

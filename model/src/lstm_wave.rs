@@ -6,7 +6,9 @@
 //! tensor as large as the whole wave's projections, so memory traffic grew with the square of
 //! the group size. Here the forward pass runs the recurrence on plain buffers with one `gemm`
 //! per time step, the backward pass is back-propagation through time over the same buffers,
-//! and the two directions run side by side on the compute pool's two threads.
+//! and the two directions run side by side on the compute pool's two threads. The forward pass
+//! keeps the gates' activations and `tanh(c)` (the values the cell kernels compute anyway), so
+//! backward evaluates no `exp`: it was a fifth of the wave's backward time.
 //!
 //! Shapes: `proj` is `[2, steps * groups, 4H]` (direction, then time-major rows, each row the
 //! gate pre-activations `x·W_ih + b` of one group at one time step, gates i, f, g, o);
@@ -42,8 +44,9 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
             return None;
         }
         let shape = Shape::of(p.primitive(), w.primitive(), steps);
-        let Forward { z, c, h } = forward(&shape, &values(p.primitive()), &values(w.primitive()));
-        let (nz, nh) = (z.len(), h.len());
+        let Forward { a, c, tc, h } =
+            forward(&shape, &values(p.primitive()), &values(w.primitive()));
+        let (na, nh) = (a.len(), h.len());
         let h = tensor(h, [2, shape.rows(), shape.h]);
         let out = match WaveBackward
             .prepare::<NoCheckpointing>([p.node(), w.node()])
@@ -54,8 +57,9 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
                 let saved = Saved {
                     shape,
                     w_hh: w.primitive().clone(),
-                    z: tensor(z, [nz]),
+                    a: tensor(a, [na]),
                     c: tensor(c, [nh]),
+                    tc: tensor(tc, [nh]),
                     h: h.clone(),
                 };
                 prep.finish(saved, h)
@@ -132,28 +136,30 @@ impl Shape {
     }
 }
 
-/// The forward pass's buffers, each direction-major like `proj`: gate pre-activations `z`
-/// (`[2, rows, 4H]`), cell states `c` and hidden states `h` (`[2, rows, H]`).
+/// The forward pass's buffers, each direction-major like `proj`: the activated gates `a`
+/// (`[2, rows, 4H]`, `[σ(z_i) | σ(z_f) | tanh(z_g) | σ(z_o)]`), cell states `c`, their `tanh`
+/// and hidden states `h` (`[2, rows, H]`). Keeping the activations spares backward every `exp`.
 struct Forward {
-    z: Vec<f32>,
+    a: Vec<f32>,
     c: Vec<f32>,
+    tc: Vec<f32>,
     h: Vec<f32>,
 }
 
 fn forward(s: &Shape, proj: &[f32], w_hh: &[f32]) -> Forward {
-    let mut z = proj.to_vec();
-    let mut c = vec![0f32; 2 * s.dir(s.h)];
-    let mut h = vec![0f32; 2 * s.dir(s.h)];
+    let mut a = proj.to_vec();
+    let [mut c, mut tc, mut h] = [(); 3].map(|_| vec![0f32; 2 * s.dir(s.h)]);
     let w = w_hh.split_at(s.h * 4 * s.h);
-    let (z0, z1) = z.split_at_mut(s.dir(4 * s.h));
-    let (c0, c1) = c.split_at_mut(s.dir(s.h));
-    let (h0, h1) = h.split_at_mut(s.dir(s.h));
+    let (a0, a1) = a.split_at_mut(s.dir(4 * s.h));
+    let nh = s.dir(s.h);
+    let ((c0, c1), (t0, t1)) = (c.split_at_mut(nh), tc.split_at_mut(nh));
+    let (h0, h1) = h.split_at_mut(nh);
     side_by_side(
         s,
-        || forward_direction(s, w.0, z0, c0, h0),
-        || forward_direction(s, w.1, z1, c1, h1),
+        || forward_direction(s, w.0, a0, [c0, t0, h0]),
+        || forward_direction(s, w.1, a1, [c1, t1, h1]),
     );
-    Forward { z, c, h }
+    Forward { a, c, tc, h }
 }
 
 /// Runs the two directions' jobs on the compute pool's two threads, or one after the other when
@@ -168,34 +174,31 @@ fn side_by_side(s: &Shape, a: impl FnOnce() + Send, b: impl FnOnce() + Send) {
     }
 }
 
-/// One direction's recurrence; `z` holds the input projections on entry and the full gate
-/// pre-activations on return.
-fn forward_direction(s: &Shape, w: &[f32], z: &mut [f32], c: &mut [f32], h: &mut [f32]) {
+/// One direction's recurrence; `z` holds the input projections on entry and the activated gates
+/// on return, `[c, tanh c, h]` are filled step by step.
+fn forward_direction(s: &Shape, w: &[f32], z: &mut [f32], [c, tc, h]: [&mut [f32]; 3]) {
     let (g, hd) = (s.groups, s.h);
-    let zero = vec![0f32; s.step(hd)];
+    let (n, n4) = (s.step(hd), s.step(4 * hd));
+    let zero = vec![0f32; n];
     for t in 0..s.steps {
-        let (zs, cs) = (t * s.step(4 * hd), t * s.step(hd));
+        let (zs, cs) = (t * n4, t * n);
         let (h_done, h_t) = h.split_at_mut(cs);
+        let z_t = &mut z[zs..zs + n4];
         if t > 0 {
-            let h_prev = &h_done[cs - s.step(hd)..];
             // z_t += h_{t-1} · W_hh: [G, H] × [H, 4H].
-            let z_t = &mut z[zs..zs + s.step(4 * hd)];
-            let (h_prev, w) = (
-                Operand::row_major(h_prev, hd),
+            let h_prev = Operand::row_major(&h_done[cs - n..], hd);
+            gemm_into(
+                z_t,
+                (g, 4 * hd, hd),
+                h_prev,
                 Operand::row_major(w, 4 * hd),
+                true,
             );
-            gemm_into(z_t, (g, 4 * hd, hd), h_prev, w, true);
         }
         let (c_done, c_t) = c.split_at_mut(cs);
-        let c_prev = if t > 0 {
-            &c_done[cs - s.step(hd)..]
-        } else {
-            &zero[..]
-        };
-        let z_t = &z[zs..zs + s.step(4 * hd)];
-        let c_t = &mut c_t[..s.step(hd)];
-        kernels::state_forward(z_t, c_prev, c_t, hd);
-        kernels::output_forward(z_t, c_t, &mut h_t[..s.step(hd)], hd);
+        let c_prev = if t > 0 { &c_done[cs - n..] } else { &zero[..] };
+        let (c_t, tc_t, h_t) = (&mut c_t[..n], &mut tc[cs..cs + n], &mut h_t[..n]);
+        kernels::cell_forward_keeping_gates(z_t, c_prev, c_t, tc_t, h_t, hd);
     }
 }
 
@@ -204,8 +207,9 @@ fn forward_direction(s: &Shape, w: &[f32], z: &mut [f32], c: &mut [f32], h: &mut
 struct Saved {
     shape: Shape,
     w_hh: FlexTensor,
-    z: FlexTensor,
+    a: FlexTensor,
     c: FlexTensor,
+    tc: FlexTensor,
     h: FlexTensor,
 }
 
@@ -222,8 +226,7 @@ impl Backward<Flex, 2> for WaveBackward {
         let (dz, dw) = backward(
             &s,
             &values(&saved.w_hh),
-            &values(&saved.z),
-            &values(&saved.c),
+            [&values(&saved.a), &values(&saved.c), &values(&saved.tc)],
             &values(&saved.h),
             &values(&dh),
         );
@@ -237,32 +240,33 @@ impl Backward<Flex, 2> for WaveBackward {
     }
 }
 
-/// Back-propagation through time: `(d proj, d W_hh)` from the gradient of the hidden states.
+/// Back-propagation through time: `(d proj, d W_hh)` from the gradient of the hidden states and
+/// the forward pass's `[a, c, tanh c]` and `h`.
 fn backward(
     s: &Shape,
     w_hh: &[f32],
-    z: &[f32],
-    c: &[f32],
+    [a, c, tc]: [&[f32]; 3],
     h: &[f32],
     dh: &[f32],
 ) -> (Vec<f32>, Vec<f32>) {
-    let mut dz = vec![0f32; z.len()];
+    let mut dz = vec![0f32; a.len()];
     let mut dw = vec![0f32; w_hh.len()];
     let (nz, nh, nw) = (s.dir(4 * s.h), s.dir(s.h), s.h * 4 * s.h);
     let (dz0, dz1) = dz.split_at_mut(nz);
     let (dw0, dw1) = dw.split_at_mut(nw);
     let part = |d: usize| Direction {
         w: &w_hh[d * nw..(d + 1) * nw],
-        z: &z[d * nz..(d + 1) * nz],
+        a: &a[d * nz..(d + 1) * nz],
         c: &c[d * nh..(d + 1) * nh],
+        tc: &tc[d * nh..(d + 1) * nh],
         h: &h[d * nh..(d + 1) * nh],
         dh: &dh[d * nh..(d + 1) * nh],
     };
-    let (a, b) = (part(0), part(1));
+    let (first, second) = (part(0), part(1));
     side_by_side(
         s,
-        || backward_direction(s, &a, dz0, dw0),
-        || backward_direction(s, &b, dz1, dw1),
+        || backward_direction(s, &first, dz0, dw0),
+        || backward_direction(s, &second, dz1, dw1),
     );
     (dz, dw)
 }
@@ -270,8 +274,9 @@ fn backward(
 /// One direction's saved buffers and incoming gradient.
 struct Direction<'a> {
     w: &'a [f32],
-    z: &'a [f32],
+    a: &'a [f32],
     c: &'a [f32],
+    tc: &'a [f32],
     h: &'a [f32],
     dh: &'a [f32],
 }
@@ -290,14 +295,14 @@ fn backward_direction(s: &Shape, d: &Direction, dz: &mut [f32], dw: &mut [f32]) 
         for ((x, &a), &b) in dh_t.iter_mut().zip(&d.dh[lo..lo + n]).zip(&dh_next) {
             *x = a + b;
         }
-        let z_t = &d.z[lo4..lo4 + n4];
+        let a_t = &d.a[lo4..lo4 + n4];
         let dz_t = &mut dz[lo4..lo4 + n4];
-        kernels::output_backward(z_t, &d.c[lo..lo + n], &dh_t, dz_t, &mut dc_t, hd);
+        kernels::output_backward_from_gates(a_t, &d.tc[lo..lo + n], &dh_t, dz_t, &mut dc_t, hd);
         for (x, &b) in dc_t.iter_mut().zip(&dc_next) {
             *x += b;
         }
         let c_prev = if t > 0 { &d.c[lo - n..lo] } else { &zero[..] };
-        kernels::state_backward(z_t, c_prev, &dc_t, dz_t, &mut dc_next, hd);
+        kernels::state_backward_from_gates(a_t, c_prev, &dc_t, dz_t, &mut dc_next, hd);
         if t > 0 {
             // dh_{t-1} = dz_t · W_hhᵀ: [G, 4H] × [4H, H].
             let (dz_t, w) = (
