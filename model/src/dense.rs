@@ -21,7 +21,7 @@ use burn::tensor::activation::relu;
 use burn::tensor::{DType, Tensor, TensorData};
 use rayon::prelude::*;
 
-use crate::fused::{Operand, gemm_into, product};
+use crate::fused::{Operand, gemm_into, is_parallel, product};
 use crate::lstm_cell::values;
 
 /// `relu(x·W + b)` for a `[rows, d_in]` input.
@@ -170,14 +170,24 @@ impl Backward<Flex, 3> for DenseReluBackward {
             grads.register::<Flex>(p.id, FlexTensor::from_data(TensorData::new(db, [d_out])));
         }
         // dW = xᵀ · dz: [d_in, rows] × [rows, d_out]; dx = dz · Wᵀ: [rows, d_out] × [d_out, d_in].
-        // Independent, so side by side: each alone is too small to keep both cores busy.
+        // Independent: when each is too small to be split over the pool, the two run side by
+        // side; larger ones each use the whole pool, one after the other.
         let (x, w) = (values(&s.x), values(&s.w));
         let dz = Operand::row_major(&dz, d_out);
-        let (want_w, want_x) = (pw.is_some(), px.is_some());
-        let dw = || want_w.then(|| product((d_in, d_out, rows), Operand::transposed(&x, d_in), dz));
-        let dx =
-            || want_x.then(|| product((rows, d_in, d_out), dz, Operand::transposed(&w, d_out)));
-        let (dw, dx) = rayon::join(dw, dx);
+        let (dims_w, dims_x) = ((d_in, d_out, rows), (rows, d_in, d_out));
+        let dw = || {
+            pw.is_some()
+                .then(|| product(dims_w, Operand::transposed(&x, d_in), dz))
+        };
+        let dx = || {
+            px.is_some()
+                .then(|| product(dims_x, dz, Operand::transposed(&w, d_out)))
+        };
+        let (dw, dx) = if is_parallel(dims_w) || is_parallel(dims_x) {
+            (dw(), dx())
+        } else {
+            rayon::join(dw, dx)
+        };
         if let (Some(p), Some(dw)) = (pw, dw) {
             grads.register::<Flex>(p.id, tensor(dw, [d_in, d_out]));
         }

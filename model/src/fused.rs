@@ -67,7 +67,7 @@ pub(crate) fn gemm_into(
         return;
     }
     assert!(a.fits(m, k) && b.fits(k, n), "gemm operand out of bounds");
-    let parallelism = if m.saturating_mul(n).saturating_mul(k) >= PARALLEL_MIN {
+    let parallelism = if is_parallel((m, n, k)) {
         gemm::Parallelism::Rayon(0)
     } else {
         gemm::Parallelism::None
@@ -98,6 +98,11 @@ pub(crate) fn gemm_into(
             parallelism,
         );
     }
+}
+
+/// Whether a `(m, n, k)` product is split over the compute pool (else one thread does it).
+pub(crate) fn is_parallel((m, n, k): (usize, usize, usize)) -> bool {
+    m.saturating_mul(n).saturating_mul(k) >= PARALLEL_MIN
 }
 
 /// `a · b` as a fresh row-major `m × n` matrix.
