@@ -8,7 +8,8 @@
 //! per time step, the backward pass is back-propagation through time over the same buffers,
 //! and the two directions run side by side on the compute pool's two threads. The forward pass
 //! keeps the gates' activations and `tanh(c)` (the values the cell kernels compute anyway), so
-//! backward evaluates no `exp`: it was a fifth of the wave's backward time.
+//! backward evaluates no `exp` (with 80ae20a's scalar kernels, the cell's backward was three
+//! quarters of the wave's backward samples: 8.9 % of 11.9 % of an update).
 //!
 //! Shapes: `proj` is `[2, steps * groups, 4H]` (direction, then time-major rows, each row the
 //! gate pre-activations `x·W_ih + b` of one group at one time step, gates i, f, g, o);
