@@ -313,7 +313,24 @@ pub(crate) mod kernels {
     kernel!(state_backward, StateBackwardRows {
         z: &'a [f32], cp: &'a [f32], dc: &'a [f32], dz: &'a mut [f32], dcp: &'a mut [f32], h: usize
     }, {
-        let ins = z.chunks_exact(4 * h).zip(cp.chunks_exact(h)).zip(dc.chunks_exact(h));
+        state_backward_rows(z, cp, dc, dz, dcp, h, Activate::Yes)
+    });
+
+    /// `state_backward` over whole rows, the gates `z` taken as `act` says.
+    #[inline(always)]
+    fn state_backward_rows(
+        z: &[f32],
+        cp: &[f32],
+        dc: &[f32],
+        dz: &mut [f32],
+        dcp: &mut [f32],
+        h: usize,
+        act: Activate,
+    ) {
+        let ins = z
+            .chunks_exact(4 * h)
+            .zip(cp.chunks_exact(h))
+            .zip(dc.chunks_exact(h));
         let outs = dz.chunks_exact_mut(4 * h).zip(dcp.chunks_exact_mut(h));
         for (((zr, pr), gr), (dzr, dpr)) in ins.zip(outs) {
             let (zi, rest) = zr.split_at(h);
@@ -321,9 +338,9 @@ pub(crate) mod kernels {
             let (dzi, rest) = dzr.split_at_mut(h);
             let (dzf, rest) = rest.split_at_mut(h);
             let (zg, dzg) = (&zg[..h], &mut rest[..h]);
-            state_backward_row(zi, zf, zg, pr, gr, dzi, dzf, dzg, dpr, Activate::Yes);
+            state_backward_row(zi, zf, zg, pr, gr, dzi, dzf, dzg, dpr, act);
         }
-    });
+    }
 
     /// Whether a row kernel's gate inputs are pre-activations (σ and tanh to apply) or the
     /// activations themselves, kept from the forward pass.
@@ -455,16 +472,7 @@ pub(crate) mod kernels {
     kernel!(state_backward_from_gates, StateBackwardKept {
         a: &'a [f32], cp: &'a [f32], dc: &'a [f32], dz: &'a mut [f32], dcp: &'a mut [f32], h: usize
     }, {
-        let ins = a.chunks_exact(4 * h).zip(cp.chunks_exact(h)).zip(dc.chunks_exact(h));
-        let outs = dz.chunks_exact_mut(4 * h).zip(dcp.chunks_exact_mut(h));
-        for (((ar, pr), gr), (dzr, dpr)) in ins.zip(outs) {
-            let (ai, rest) = ar.split_at(h);
-            let (af, ag) = rest.split_at(h);
-            let (dzi, rest) = dzr.split_at_mut(h);
-            let (dzf, rest) = rest.split_at_mut(h);
-            let (ag, dzg) = (&ag[..h], &mut rest[..h]);
-            state_backward_row(ai, af, ag, pr, gr, dzi, dzf, dzg, dpr, Activate::Kept);
-        }
+        state_backward_rows(a, cp, dc, dz, dcp, h, Activate::Kept)
     });
 
     #[inline(always)]
