@@ -19,12 +19,14 @@
 #   --methods "A B"     train and tabulate only these methods (default all four)
 #   --results DIR       also copy each method's trained networks, config and metrics into
 #                       DIR/METHOD (what `atoc eval --checkpoint DIR/METHOD` reads; a few MB each)
+#   --from-results DIR  train nothing: evaluate and tabulate the networks committed in DIR/METHOD
+#                       (as --results wrote them), e.g. to rebuild a table without run directories
 #
 # A run is finished when its newest checkpoint holds the budget's episodes; finished runs are not
 # trained again, and evaluation always re-runs (it is cheap next to training).
 set -euo pipefail
 
-usage() { sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
+usage() { sed -n '2,26p' "$0" | sed 's/^# \{0,1\}//'; exit "${1:-0}"; }
 case "${1:-}" in -h|--help) usage ;; "") usage 2 ;; esac
 
 scenario="$1"; shift
@@ -35,7 +37,7 @@ esac
 episodes=400 minutes=0 preset=paper seed=1 games=30 eval_seed=1000 out="" docs=docs/reproduction
 atoc="${ATOC_BIN:-target/release/atoc}"
 methods="atoc ddpg commnet bicnet"
-results=""
+results="" from_results=""
 while [ $# -gt 0 ]; do
   case "$1" in
     --episodes) episodes="$2" ;;
@@ -49,6 +51,7 @@ while [ $# -gt 0 ]; do
     --atoc) atoc="$2" ;;
     --methods) methods="$2" ;;
     --results) results="$2" ;;
+    --from-results) from_results="$2" ;;
     -h|--help) usage ;;
     *) echo "unknown option '$1'" >&2; usage 2 ;;
   esac
@@ -65,6 +68,15 @@ done
 [ -x "$atoc" ] || { echo "no atoc binary at '$atoc' (cargo build --release, or --atoc BIN)" >&2; exit 2; }
 [ -n "$out" ] || out="runs/reproduce$([ "$preset" = small ] && echo -small)"
 root="$out/$scenario"
+if [ -n "$from_results" ]; then
+  [ -z "$results" ] || { echo "--from-results and --results do not go together" >&2; exit 2; }
+  for m in $methods; do
+    [ -f "$from_results/$m/state.json" ] \
+      || { echo "--from-results: no networks of $m in '$from_results/$m'" >&2; exit 2; }
+  done
+fi
+# Where method $1's networks are evaluated from: its run directory, or --from-results.
+src() { if [ -n "$from_results" ]; then echo "$from_results/$1"; else echo "$root/$1"; fi; }
 evals="$root/eval"
 mkdir -p "$evals" "$docs"
 
@@ -79,7 +91,8 @@ transfer=100
 episodes_done() {
   python3 - "$1" <<'EOF'
 import json, pathlib, sys
-ckpts = sorted(pathlib.Path(sys.argv[1], "checkpoints").glob("ckpt-*/state.json"))
+d = pathlib.Path(sys.argv[1])
+ckpts = sorted(d.glob("checkpoints/ckpt-*/state.json")) or sorted(d.glob("state.json"))
 print(json.loads(ckpts[-1].read_text())["episodes"] if ckpts else 0)
 EOF
 }
@@ -102,39 +115,48 @@ train() {
   fi
 }
 
-for m in $methods; do train "$m"; done
+[ -n "$from_results" ] || for m in $methods; do train "$m"; done
 
 unfinished=()
 for m in $methods; do
-  [ "$(episodes_done "$root/$m")" -ge "$episodes" ] || unfinished+=("$m")
+  [ "$(episodes_done "$(src "$m")")" -ge "$episodes" ] || unfinished+=("$m")
 done
 
 ev() { "$atoc" eval --episodes "$games" --eval-seed "$eval_seed" "$@" > /dev/null; }
 echo "== evaluating on $games test games (seed $eval_seed)"
 first="${methods%% *}"
 for p in untrained random still; do
-  ev --config "$root/$first/config.toml" --policy "$p" --json "$evals/$p.json"
+  ev --config "$(src "$first")/config.toml" --policy "$p" --json "$evals/$p.json"
 done
 for m in $methods; do
   if [ "$scenario" = predator_prey ]; then
     for q in $methods; do
-      ev --checkpoint "$root/$m" --team "prey=$root/$q" --json "$evals/cross-$m-$q.json"
+      ev --checkpoint "$(src "$m")" --team "prey=$(src "$q")" --json "$evals/cross-$m-$q.json"
     done
+    # The paper's two claims as paired differences on the same games, against each baseline's
+    # own match (its predators against its prey): ATOC's predators in its predators' place, and
+    # ATOC's prey in its prey's place.
+    if [ "$m" != atoc ] && [[ " $methods " == *" atoc "* ]]; then
+      for team in predators prey; do
+        ev --checkpoint "$(src "$m")" --team "$team=$(src atoc)" --against "$(src "$m")" \
+          --json "$evals/paired-atoc-$team-$m.json"
+      done
+    fi
   else
-    ev --checkpoint "$root/$m" --json "$evals/$m.json"
+    ev --checkpoint "$(src "$m")" --json "$evals/$m.json"
     [ "$scenario" = navigation ] \
-      && ev --checkpoint "$root/$m" --agents "$transfer" --json "$evals/$m-n$transfer.json"
+      && ev --checkpoint "$(src "$m")" --agents "$transfer" --json "$evals/$m-n$transfer.json"
     if [ "$m" = atoc ]; then
-      ev --checkpoint "$root/atoc" --paired --json "$evals/atoc-paired.json"
-      ev --checkpoint "$root/atoc" --no-comm --json "$evals/atoc-nocomm.json"
+      ev --checkpoint "$(src atoc)" --paired --json "$evals/atoc-paired.json"
+      ev --checkpoint "$(src atoc)" --no-comm --json "$evals/atoc-nocomm.json"
     elif [[ " $methods " == *" atoc "* ]]; then
-      ev --checkpoint "$root/atoc" --against "$root/$m" --json "$evals/atoc-vs-$m.json"
+      ev --checkpoint "$(src atoc)" --against "$(src "$m")" --json "$evals/atoc-vs-$m.json"
     fi
   fi
 done
 
 runs=()
-for m in $methods; do runs+=("$root/$m"); done
+for m in $methods; do runs+=("$(src "$m")"); done
 # A run stopped within its first episodes may have no episode lines yet: no figure then.
 rm -f "$docs/$scenario-curves.png"
 "$atoc" plot "${runs[@]}" --out "$docs/$scenario-curves.png" > /dev/null \
@@ -142,8 +164,8 @@ rm -f "$docs/$scenario-curves.png"
 
 python3 "$(dirname "$0")/reproduce_table.py" "$scenario" "$evals" "$docs/$scenario.md" \
   --methods "$methods" --transfer "$transfer" --games "$games" --eval-seed "$eval_seed" \
-  --episodes "$episodes" --preset "$preset" --seed "$seed" --runs "$root" \
-  --unfinished "${unfinished[*]:-}"
+  --episodes "$episodes" --preset "$preset" --seed "$seed" --runs "${from_results:-$root}" \
+  --from-results "$from_results" --unfinished "${unfinished[*]:-}"
 echo "wrote $docs/$scenario.md$([ -f "$docs/$scenario-curves.png" ] && echo " and $docs/$scenario-curves.png")"
 
 # The networks behind each row: the newest checkpoint's online weights and state (which holds the

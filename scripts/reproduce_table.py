@@ -100,7 +100,8 @@ def run_facts(runs, methods):
     facts = {}
     for m in methods:
         d = pathlib.Path(runs, m)
-        ckpts = sorted(d.glob("checkpoints/ckpt-*/state.json"))
+        # A run directory's newest checkpoint, or a results directory (`--from-results`).
+        ckpts = sorted(d.glob("checkpoints/ckpt-*/state.json")) or sorted(d.glob("state.json"))
         state = json.loads(ckpts[-1].read_text()) if ckpts else {}
         secs = 0.0
         mpath = d / "metrics.jsonl"
@@ -154,15 +155,17 @@ def main():
     ap.add_argument("--seed", type=int, required=True)
     ap.add_argument("--runs", required=True)
     ap.add_argument("--unfinished", default="")
+    ap.add_argument("--from-results", default="")
     a = ap.parse_args()
     methods = a.methods.split()
     ev = lambda name: load(pathlib.Path(a.evals, f"{name}.json"))
     facts = run_facts(a.runs, methods)
+    source = f" --from-results {a.from_results}" if a.from_results else ""
     lines = [
         f"# Reproduction: {a.scenario} ({a.preset} preset)",
         "",
         f"Written by `scripts/reproduce.sh {a.scenario} --preset {a.preset} --episodes {a.episodes}"
-        f" --seed {a.seed} --games {a.games} --eval-seed {a.eval_seed}` on {cpu_model()},"
+        f" --seed {a.seed} --games {a.games} --eval-seed {a.eval_seed}{source}` on {cpu_model()},"
         f" {datetime.date.today().isoformat()}, commit {commit()}.",
         f"Every method trained with seed {a.seed} for a budget of {a.episodes} episodes; every row"
         f" is evaluated on the same {a.games} test games (seed {a.eval_seed}), mean ± std.",
@@ -184,6 +187,7 @@ def main():
     result = {}
     if a.scenario == "predator_prey":
         lines += cross_table(ev, methods, result)
+        lines += cross_paired_table(ev, methods, result)
     else:
         rows = []
         for m in methods:
@@ -242,6 +246,41 @@ def cross_table(ev, methods, result):
             row.append(f"{fmt(s['mean'])} ± {fmt(s['std'])}" if s else "–")
         out.append(f"| {LABEL[p]} | " + " | ".join(row) + " |")
     result["cross_predator_score"] = cells
+    return out + [""]
+
+
+def cross_paired_table(ev, methods, result):
+    """The paper's two predator-prey claims, each as a paired difference of predator score on the
+    same games against a baseline's own match (its predators against its prey)."""
+    baselines = [m for m in methods if m != "atoc"]
+    if "atoc" not in methods or not baselines:
+        return []
+    out = [
+        "## Paired differences: ATOC against each baseline's own match",
+        "",
+        "Predator score on the same games, minus the baseline's predators against the baseline's"
+        " prey (mean difference ± the half-width of its 95 % confidence interval; * marks an"
+        " interval that excludes 0). *ATOC predators*: ATOC's predators take the baseline's"
+        " predators' place (the paper: higher). *ATOC prey*: ATOC's prey take the baseline's prey's"
+        " place (the paper: lower, the prey hold).",
+        "",
+        "| baseline | ATOC predators − baseline predators | ATOC prey − baseline prey |",
+        "|---|---:|---:|",
+    ]
+    cells = {}
+    for m in baselines:
+        row = []
+        for team in ["predators", "prey"]:
+            t = ev(f"paired-atoc-{team}-{m}")
+            d = (t or {}).get("paired_difference", {}).get("predator_score")
+            cells[f"atoc-{team}-vs-{m}"] = d
+            if d is None:
+                row.append("–")
+                continue
+            sig = " *" if d["mean"] - d["ci95"] > 0 or d["mean"] + d["ci95"] < 0 else ""
+            row.append(f"{fmt(d['mean'])} ± {fmt(d['ci95'])}{sig}")
+        out.append(f"| {LABEL[m]} | " + " | ".join(row) + " |")
+    result["paired_predator_score"] = cells
     return out + [""]
 
 

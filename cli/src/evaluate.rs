@@ -39,8 +39,10 @@ pub struct EvalArgs {
     #[arg(long, conflicts_with_all = ["no_comm", "against"])]
     pub paired: bool,
     /// Play the same games with a second checkpoint and print the paired difference
-    /// (--checkpoint − --against) with its 95 % confidence interval.
-    #[arg(long, conflicts_with = "teams")]
+    /// (--checkpoint − --against) with its 95 % confidence interval. --team swaps teams on
+    /// --checkpoint's side only, so `--checkpoint B --team prey=A --against B` measures A's
+    /// prey in B's prey's place.
+    #[arg(long)]
     pub against: Option<PathBuf>,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
@@ -104,7 +106,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         );
     }
     let cfg = eval_config(&a, ckpt.as_deref())?;
-    let episodes = games(&a, &cfg, ckpt.as_deref(), !a.no_comm)?;
+    let episodes = games(&a, &cfg, ckpt.as_deref(), &a.teams, !a.no_comm)?;
     let table = summarise(&episodes);
     print_table(&cfg, &a, ckpt.as_deref(), &table);
     let mut json: serde_json::Map<String, serde_json::Value> = table
@@ -114,7 +116,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let other = if a.paired {
         Some((
             "communication off",
-            games(&a, &cfg, ckpt.as_deref(), false)?,
+            games(&a, &cfg, ckpt.as_deref(), &a.teams, false)?,
         ))
     } else if let Some(b) = &a.against {
         let b_ckpt = resolve_checkpoint(b)?;
@@ -124,7 +126,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
             "--against {}: its scenario differs from --checkpoint's, the games would not be the same",
             b.display()
         );
-        Some(("--against", games(&a, &b_cfg, Some(&b_ckpt), !a.no_comm)?))
+        Some((
+            "--against",
+            games(&a, &b_cfg, Some(&b_ckpt), &[], !a.no_comm)?,
+        ))
     } else {
         None
     };
@@ -158,11 +163,13 @@ fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
     Ok(cfg)
 }
 
-/// The test games of `a.policy`, the same worlds (`--eval-seed`) whatever plays them.
+/// The test games of `a.policy`, the same worlds (`--eval-seed`) whatever plays them; a trained
+/// policy's teams come from `ckpt` except those that `teams` names.
 fn games(
     a: &EvalArgs,
     cfg: &RunConfig,
     ckpt: Option<&Path>,
+    teams: &[TeamSource],
     comm: bool,
 ) -> Result<Vec<FinishedEpisode>> {
     let dev = atoc_model::cpu_device();
@@ -175,7 +182,7 @@ fn games(
         }
         PolicyKind::Trained | PolicyKind::Untrained => {
             let policies = match ckpt.filter(|_| a.policy == PolicyKind::Trained) {
-                Some(dir) => team_policies(a, cfg, dir, &dev)?,
+                Some(dir) => team_policies(a, teams, cfg, dir, &dev)?,
                 None => load_policies(cfg, None, &dev)?,
             };
             play(
@@ -258,17 +265,18 @@ fn load_team(
     })
 }
 
-/// Each team from its `--team` checkpoint, the others from `dir`; a `--team` whose run is of
-/// another scenario, or lacks the team, or sizes it otherwise, is refused naming both.
+/// Each team from its `--team` checkpoint (in `sources`), the others from `dir`; a `--team` whose
+/// run is of another scenario, or lacks the team, or sizes it otherwise, is refused naming both.
 fn team_policies(
     a: &EvalArgs,
+    sources: &[TeamSource],
     cfg: &RunConfig,
     dir: &Path,
     dev: &burn::tensor::Device,
 ) -> Result<Vec<TeamPolicy>> {
     let teams = cfg.teams()?;
     let names: Vec<&str> = teams.iter().map(|t| t.name.as_str()).collect();
-    if let Some(bad) = a.teams.iter().find(|s| !names.contains(&s.team.as_str())) {
+    if let Some(bad) = sources.iter().find(|s| !names.contains(&s.team.as_str())) {
         bail!(
             "--team {}={}: scenario {} has no team {:?}; its teams: {}",
             bad.team,
@@ -282,7 +290,7 @@ fn team_policies(
         .iter()
         .enumerate()
         .map(
-            |(i, t)| match a.teams.iter().rev().find(|s| s.team == t.name) {
+            |(i, t)| match sources.iter().rev().find(|s| s.team == t.name) {
                 None => load_team(cfg, i, Some(dir), dev),
                 Some(s) => {
                     let other_dir = resolve_checkpoint(&s.run)?;
@@ -477,7 +485,14 @@ mod tests {
         let dev = atoc_model::cpu_device();
         let a = args(&atoc, &[("prey", &ddpg)], &json);
         let cfg = eval_config(&a, Some(&resolve_checkpoint(&atoc).unwrap())).unwrap();
-        let ps = team_policies(&a, &cfg, &resolve_checkpoint(&atoc).unwrap(), &dev).unwrap();
+        let ps = team_policies(
+            &a,
+            &a.teams,
+            &cfg,
+            &resolve_checkpoint(&atoc).unwrap(),
+            &dev,
+        )
+        .unwrap();
         let methods: Vec<Method> = ps.iter().map(|p| p.method).collect();
         assert_eq!(
             methods,
@@ -513,5 +528,37 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// `--checkpoint B --team prey=A --against B`: the swap is on the first side only, so the
+    /// paired difference is A's prey in B's game minus B's own game.
+    #[test]
+    fn against_plays_its_own_teams_while_team_swaps_the_first_side() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (atoc, ddpg) = (tmp.path().join("atoc"), tmp.path().join("ddpg"));
+        write_run(&atoc, &config(Method::Atoc, 4));
+        write_run(&ddpg, &config(Method::Ddpg, 4));
+        let mean_of = |teams: &[(&str, &Path)], against: Option<&Path>| {
+            let json = tmp.path().join("t.json");
+            let mut a = args(&ddpg, teams, &json);
+            a.paired = false;
+            a.against = against.map(Path::to_path_buf);
+            run(a).unwrap();
+            let t: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+            t
+        };
+        let swapped = mean_of(&[("prey", &atoc)], None)["prey_score"]["mean"].as_f64();
+        let own = mean_of(&[], None)["prey_score"]["mean"].as_f64();
+        let (swapped, own) = (swapped.unwrap(), own.unwrap());
+        assert_ne!(swapped, own, "ATOC's prey play differently from DDPG's");
+        let paired = mean_of(&[("prey", &atoc)], Some(&ddpg));
+        let d = paired["paired_difference"]["prey_score"]["mean"]
+            .as_f64()
+            .unwrap();
+        assert!(
+            (d - (swapped - own)).abs() < 1e-6,
+            "{d} vs {swapped} − {own}"
+        );
     }
 }

@@ -8,8 +8,20 @@ use std::process::Command;
 use atoc_tests::{atoc_bin, read, repo, serial};
 
 fn reproduce(scenario: &str, methods: &str, episodes: u32, out: &Path, docs: &Path) -> String {
+    reproduce_with(scenario, methods, episodes, out, docs, &[])
+}
+
+fn reproduce_with(
+    scenario: &str,
+    methods: &str,
+    episodes: u32,
+    out: &Path,
+    docs: &Path,
+    extra: &[&str],
+) -> String {
     let o = Command::new(repo().join("scripts/reproduce.sh"))
         .args([scenario, "--preset", "small", "--games", "2"])
+        .args(extra)
         .args(["--episodes", &episodes.to_string()])
         .args(["--methods", methods])
         .arg("--out")
@@ -113,6 +125,54 @@ fn reproduce_sh_cross_tabulates_predators_against_prey() {
         let s = json["cross_predator_score"][cell]["mean"].as_f64();
         assert!(s.is_some_and(f64::is_finite), "{cell}: {json}");
     }
+    paired_row_is_finite(&md, &json);
+}
+
+/// The paired table's DDPG row: both claims, each a finite difference with its interval.
+fn paired_row_is_finite(md: &str, json: &serde_json::Value) {
+    let paired = md
+        .split("## Paired differences")
+        .nth(1)
+        .unwrap_or_else(|| panic!("no paired table in:\n{md}"));
+    let line = table_row(paired, "DDPG").unwrap_or_else(|| panic!("no DDPG row in:\n{md}"));
+    assert_eq!(line.matches('±').count(), 2, "{line}");
+    for cell in ["atoc-predators-vs-ddpg", "atoc-prey-vs-ddpg"] {
+        let d = &json["paired_predator_score"][cell];
+        for k in ["mean", "ci95"] {
+            assert!(
+                d[k].as_f64().is_some_and(f64::is_finite),
+                "{cell}.{k}: {json}"
+            );
+        }
+    }
+}
+
+/// `--from-results` rebuilds a table from the committed networks alone, training nothing.
+#[test]
+fn reproduce_sh_tabulates_committed_networks_without_run_directories() {
+    let _g = serial();
+    let tmp = tempfile::tempdir().unwrap();
+    let (out, docs) = (tmp.path().join("runs"), tmp.path().join("docs"));
+    let committed = repo().join("results/small/predator_prey");
+    let text = reproduce_with(
+        "predator_prey",
+        "atoc ddpg",
+        400,
+        &out,
+        &docs,
+        &["--from-results", committed.to_str().unwrap()],
+    );
+    assert!(!text.contains("training"), "nothing trains:\n{text}");
+    assert!(!out.join("predator_prey/atoc").exists(), "no run directory");
+    let md = read(&docs.join("predator_prey.md"));
+    assert!(md.contains("--from-results"), "{md}");
+    assert!(
+        !md.contains("Not finished"),
+        "the committed runs hold 400 episodes:\n{md}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&read(&docs.join("predator_prey.json"))).unwrap();
+    paired_row_is_finite(&md, &json);
 }
 
 /// Every committed network under results/ (a directory with a checkpoint's `state.json`).
