@@ -46,7 +46,9 @@ pub struct PushballConfig {
     pub max_speed: Option<f32>,
     /// Ball radius, 0.6 (12x the agent radius: 144x the area).
     pub ball_radius: f32,
-    /// Ball mass, 200.
+    /// Ball mass, 200 at 50 agents; a change of `n_agents` through the scenario's `set_agents`
+    /// (`--agents`) keeps this 4 per agent, so the team's push against the ball's inertia stays
+    /// the paper's at any team size.
     pub ball_mass: f32,
     /// The ball starts at a uniform distance in `[ball_start_min, ball_start_max]` from the origin
     /// (the target), at a uniform angle; 1.5 and 2.5.
@@ -139,6 +141,11 @@ impl Scenario for PushballConfig {
     }
 
     fn set_agents(&mut self, n: usize) {
+        // Ten agents against the paper's 200 could move the ball ≈ 0.01 per step at most: the
+        // reward never changed in the 400-episode small-preset runs (REPRODUCTION.md).
+        if self.n_agents > 0 {
+            self.ball_mass *= n as f32 / self.n_agents as f32;
+        }
         self.n_agents = n;
     }
 
@@ -240,4 +247,23 @@ fn ball_index(state: &State) -> usize {
 
 fn ball_distance(state: &State) -> f64 {
     state.pos()[ball_index(state)].norm() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::ScenarioConfig;
+
+    #[test]
+    fn a_smaller_team_pushes_a_proportionally_lighter_ball() {
+        let paper = ScenarioConfig::by_name("pushball").unwrap();
+        let mass = |s: &ScenarioConfig| match s {
+            ScenarioConfig::Pushball(p) => (p.n_agents, p.ball_mass),
+            _ => unreachable!(),
+        };
+        assert_eq!(mass(&paper), (50, 200.0));
+        let small = paper.with_agents(10);
+        assert_eq!(mass(&small), (10, 40.0));
+        assert_eq!(mass(&small.with_agents(50)), (50, 200.0));
+        small.validate().unwrap();
+    }
 }
