@@ -3,6 +3,7 @@
 //! Plain arrays in, tensors or arrays out; nothing here knows about Zenoh or the world.
 
 pub mod channel;
+mod channel_bank;
 pub mod config;
 pub mod delta_q;
 mod dense;

@@ -45,8 +45,11 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
             return None;
         }
         let shape = Shape::of(p.primitive(), w.primitive(), steps);
-        let Forward { a, c, tc, h } =
-            forward(&shape, &values(p.primitive()), &values(w.primitive()));
+        let Forward { a, c, tc, h } = forward(
+            &shape,
+            values(p.primitive()).into_owned(),
+            &values(w.primitive()),
+        );
         let (na, nh) = (a.len(), h.len());
         let h = tensor(h, [2, shape.rows(), shape.h]);
         let out = match WaveBackward
@@ -79,30 +82,34 @@ pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tens
         return None;
     }
     let shape = Shape::of(&p, &w, steps);
-    let fwd = forward(&shape, &values(&p), &values(&w));
+    let fwd = forward(&shape, values(&p).into_owned(), &values(&w));
     Some(Tensor::from_primitive::<Flex>(tensor(
         fwd.h,
         [2, shape.rows(), shape.h],
     )))
 }
 
-fn is_f32(t: &FlexTensor) -> bool {
+pub(crate) fn is_f32(t: &FlexTensor) -> bool {
     t.dtype() == DType::F32
 }
 
-fn tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
+pub(crate) fn tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
     FlexTensor::from_data(TensorData::new(data, shape))
 }
 
 /// The sizes of one wave.
 #[derive(Debug, Clone, Copy)]
-struct Shape {
+pub(crate) struct Shape {
     steps: usize,
     groups: usize,
     h: usize,
 }
 
 impl Shape {
+    pub(crate) fn new(steps: usize, groups: usize, h: usize) -> Self {
+        Self { steps, groups, h }
+    }
+
     fn of(proj: &FlexTensor, w_hh: &FlexTensor, steps: usize) -> Self {
         let (p, w) = (proj.layout().shape(), w_hh.layout().shape());
         let h = w[1];
@@ -123,7 +130,7 @@ impl Shape {
     }
 
     /// Rows per direction.
-    fn rows(&self) -> usize {
+    pub(crate) fn rows(&self) -> usize {
         self.steps * self.groups
     }
 
@@ -140,15 +147,17 @@ impl Shape {
 /// The forward pass's buffers, each direction-major like `proj`: the activated gates `a`
 /// (`[2, rows, 4H]`, `[σ(z_i) | σ(z_f) | tanh(z_g) | σ(z_o)]`), cell states `c`, their `tanh`
 /// and hidden states `h` (`[2, rows, H]`). Keeping the activations spares backward every `exp`.
-struct Forward {
-    a: Vec<f32>,
-    c: Vec<f32>,
-    tc: Vec<f32>,
-    h: Vec<f32>,
+#[derive(Debug, Clone)]
+pub(crate) struct Forward {
+    pub a: Vec<f32>,
+    pub c: Vec<f32>,
+    pub tc: Vec<f32>,
+    pub h: Vec<f32>,
 }
 
-fn forward(s: &Shape, proj: &[f32], w_hh: &[f32]) -> Forward {
-    let mut a = proj.to_vec();
+/// The recurrence over `proj` (taken over: it becomes the activated gates `a`).
+pub(crate) fn forward(s: &Shape, proj: Vec<f32>, w_hh: &[f32]) -> Forward {
+    let mut a = proj;
     let [mut c, mut tc, mut h] = [(); 3].map(|_| vec![0f32; 2 * s.dir(s.h)]);
     let w = w_hh.split_at(s.h * 4 * s.h);
     let (a0, a1) = a.split_at_mut(s.dir(4 * s.h));
@@ -243,7 +252,7 @@ impl Backward<Flex, 2> for WaveBackward {
 
 /// Back-propagation through time: `(d proj, d W_hh)` from the gradient of the hidden states and
 /// the forward pass's `[a, c, tanh c]` and `h`.
-fn backward(
+pub(crate) fn backward(
     s: &Shape,
     w_hh: &[f32],
     [a, c, tc]: [&[f32]; 3],

@@ -119,11 +119,8 @@ impl ActorNet {
                     return self.alone(h);
                 }
                 let t = p.tensors(&h.device());
-                let mut bank = h.clone();
-                for w in &t.waves {
-                    let out = self.channel.integrate_wave(bank.clone(), w);
-                    bank = Tensor::cat(vec![bank, out], 0);
-                }
+                let bank = crate::channel_bank::run(h.clone(), &self.channel, p)
+                    .unwrap_or_else(|| self.bank_in_burn_ops(h.clone(), &t));
                 match (&t.lone_rows, self.lone) {
                     (Some(lone), LoneRule::Channel) => {
                         let alone = self.alone(h.select(0, lone.clone()));
@@ -138,6 +135,17 @@ impl ActorNet {
                 (sums - h.clone()) * t.a + h * t.b
             }
         }
+    }
+
+    /// The bank of thoughts after every wave of a plan, wave by wave in burn ops: the definition
+    /// crate::channel_bank's fused op is tested against, and the path of other backends.
+    pub(crate) fn bank_in_burn_ops(&self, h: Tensor<2>, t: &crate::plan::PlanTensors) -> Tensor<2> {
+        let mut bank = h;
+        for w in &t.waves {
+            let out = self.channel.integrate_wave(bank.clone(), w);
+            bank = Tensor::cat(vec![bank, out], 0);
+        }
+        bank
     }
 
     /// `h̃` of agents that communicate with nobody, by the net's [`LoneRule`]: the channel run on

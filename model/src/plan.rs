@@ -183,13 +183,15 @@ impl<T: Clone> DeviceCache<T> {
 
 /// One wave of disjoint groups, as plain indices.
 #[derive(Debug, Clone)]
-struct Wave {
+pub(crate) struct Wave {
     /// Bank rows feeding `[direction][step][group]`.
-    input: Vec<usize>,
-    fwd_out: Vec<usize>,
-    bwd_out: Vec<usize>,
-    steps: usize,
-    groups: usize,
+    pub input: Vec<usize>,
+    /// Rows of the wave's `[2 * steps * groups, H]` output holding each member's forward /
+    /// backward state, in member order (the order its outputs are appended to the bank).
+    pub fwd_out: Vec<usize>,
+    pub bwd_out: Vec<usize>,
+    pub steps: usize,
+    pub groups: usize,
 }
 
 /// Groups scheduled into waves. The bank of thoughts starts as `h` (rows `0..n_rows`); each wave
@@ -282,6 +284,11 @@ impl GroupPlan {
     /// How many batched channel calls a forward pass makes.
     pub fn n_waves(&self) -> usize {
         self.waves.len()
+    }
+
+    /// The waves in order, as plain indices.
+    pub(crate) fn waves(&self) -> &[Wave] {
+        &self.waves
     }
 
     /// The index tensors on `device`, built on first use there.
