@@ -62,7 +62,7 @@ pub(crate) fn run(h: Tensor<2>, ch: &Channel, plan: &GroupPlan) -> Option<Tensor
             OpsKind::Tracked(prep) => {
                 let saved = Saved {
                     dims,
-                    waves: plan.waves().to_vec(),
+                    waves: std::sync::Arc::clone(plan.waves()),
                     forwards,
                     w_ih: prims[1].clone(),
                     w_hh: prims[2].clone(),
@@ -185,7 +185,7 @@ fn project(s: &Shape, dims: &Dims, x: &[f32], w_ih: &[f32], bias: &[f32]) -> Vec
 #[derive(Debug, Clone)]
 struct Saved {
     dims: Dims,
-    waves: Vec<Wave>,
+    waves: std::sync::Arc<[Wave]>,
     forwards: Vec<Forward>,
     w_ih: FlexTensor,
     w_hh: FlexTensor,

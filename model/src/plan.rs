@@ -200,7 +200,8 @@ pub(crate) struct Wave {
 pub struct GroupPlan {
     n_rows: usize,
     groups: Vec<Group>,
-    waves: Vec<Wave>,
+    /// Shared with every backward pass of the channel-bank op that ran this plan.
+    waves: std::sync::Arc<[Wave]>,
     /// Bank row holding each row's final `h̃`.
     final_loc: Vec<usize>,
     /// Rows in no group, ascending.
@@ -264,7 +265,7 @@ impl GroupPlan {
         Ok(Self {
             n_rows,
             groups: groups.to_vec(),
-            waves,
+            waves: waves.into(),
             final_loc: loc,
             lone,
             final_loc_lone,
@@ -287,7 +288,7 @@ impl GroupPlan {
     }
 
     /// The waves in order, as plain indices.
-    pub(crate) fn waves(&self) -> &[Wave] {
+    pub(crate) fn waves(&self) -> &std::sync::Arc<[Wave]> {
         &self.waves
     }
 
