@@ -165,7 +165,8 @@ rm -f "$docs/$scenario-curves.png"
 python3 "$(dirname "$0")/reproduce_table.py" "$scenario" "$evals" "$docs/$scenario.md" \
   --methods "$methods" --transfer "$transfer" --games "$games" --eval-seed "$eval_seed" \
   --episodes "$episodes" --preset "$preset" --seed "$seed" --runs "${from_results:-$root}" \
-  --from-results "$from_results" --unfinished "${unfinished[*]:-}"
+  --from-results "$from_results" --unfinished "${unfinished[*]:-}" \
+  --atoc-version "$("$atoc" --version 2>/dev/null || true)"
 echo "wrote $docs/$scenario.md$([ -f "$docs/$scenario-curves.png" ] && echo " and $docs/$scenario-curves.png")"
 
 # The networks behind each row: the newest checkpoint's online weights and state (which holds the

@@ -7,6 +7,7 @@ import argparse
 import json
 import math
 import pathlib
+import re
 import platform
 import subprocess
 import datetime
@@ -132,6 +133,12 @@ def cpu_model():
     return platform.processor() or "unknown CPU"
 
 
+def binary_commit(version):
+    """The commit in `atoc --version` ("atoc 0.1.0 (commit abc1234)"), or None."""
+    m = re.search(r"\(commit ([0-9a-f]+)\)", version)
+    return m.group(1) if m else None
+
+
 def commit():
     try:
         return subprocess.run(
@@ -156,17 +163,20 @@ def main():
     ap.add_argument("--runs", required=True)
     ap.add_argument("--unfinished", default="")
     ap.add_argument("--from-results", default="")
+    ap.add_argument("--atoc-version", default="", help="`atoc --version` of the binary that evaluated")
     a = ap.parse_args()
     methods = a.methods.split()
     ev = lambda name: load(pathlib.Path(a.evals, f"{name}.json"))
     facts = run_facts(a.runs, methods)
     source = f" --from-results {a.from_results}" if a.from_results else ""
+    built = binary_commit(a.atoc_version)
+    stamp = f"binary of commit {built}" if built else f"checkout at commit {commit()}"
     lines = [
         f"# Reproduction: {a.scenario} ({a.preset} preset)",
         "",
         f"Written by `scripts/reproduce.sh {a.scenario} --preset {a.preset} --episodes {a.episodes}"
         f" --seed {a.seed} --games {a.games} --eval-seed {a.eval_seed}{source}` on {cpu_model()},"
-        f" {datetime.date.today().isoformat()}, commit {commit()}.",
+        f" {datetime.date.today().isoformat()}, {stamp}.",
         f"Every method trained with seed {a.seed} for a budget of {a.episodes} episodes; every row"
         f" is evaluated on the same {a.games} test games (seed {a.eval_seed}), mean ± std.",
         "",

@@ -23,7 +23,7 @@ use net::NetArgs;
 #[derive(Parser)]
 #[command(
     name = "atoc",
-    version,
+    version = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("ATOC_COMMIT"), ")"),
     about = "ATOC: attentional communication for large-scale multi-agent RL, over Zenoh"
 )]
 struct Cli {

@@ -170,9 +170,30 @@ fn reproduce_sh_tabulates_committed_networks_without_run_directories() {
         !md.contains("Not finished"),
         "the committed runs hold 400 episodes:\n{md}"
     );
+    let built = built_commit();
+    assert!(
+        md.contains(&format!("binary of commit {built}")),
+        "the table names the commit of the binary that evaluated ({built}):\n{md}"
+    );
     let json: serde_json::Value =
         serde_json::from_str(&read(&docs.join("predator_prey.json"))).unwrap();
     paired_row_is_finite(&md, &json);
+}
+
+/// The commit `atoc --version` names ("atoc 0.1.0 (commit abc1234)"), checked to look like one.
+fn built_commit() -> String {
+    let o = Command::new(atoc_bin()).arg("--version").output().unwrap();
+    let version = String::from_utf8_lossy(&o.stdout).trim().to_string();
+    let commit = version
+        .strip_suffix(')')
+        .and_then(|v| v.rsplit_once("(commit "))
+        .map(|(_, c)| c.to_string())
+        .unwrap_or_else(|| panic!("no commit in `atoc --version`: {version}"));
+    assert!(
+        commit.len() >= 7 && commit.chars().all(|c| c.is_ascii_hexdigit()),
+        "a checkout's build names its commit: {version}"
+    );
+    commit
 }
 
 /// Every committed network under results/ (a directory with a checkpoint's `state.json`).
