@@ -7,8 +7,8 @@ import argparse
 import json
 import math
 import pathlib
-import re
 import platform
+import re
 import subprocess
 import datetime
 
