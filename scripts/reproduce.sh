@@ -115,7 +115,25 @@ train() {
   fi
 }
 
-[ -n "$from_results" ] || for m in $methods; do train "$m"; done
+# The networks behind method $1's row: the newest checkpoint's online weights and state (which
+# holds the run config) and the metrics, into --results DIR/$1.
+save_row() {
+  local m="$1" ckpt dst="$results/$1"
+  ckpt="$(ls -d "$root/$m"/checkpoints/ckpt-* | sort | tail -1)"
+  rm -rf "$dst" && mkdir -p "$dst"
+  cp "$ckpt"/*.safetensors "$ckpt/state.json" "$root/$m/config.toml" "$root/$m/metrics.jsonl" "$dst/"
+}
+
+# A finished run's row is saved at once: the tables take hours of runs over several sessions, and
+# a run directory lost later (a new machine) should not take the finished rows with it.
+if [ -z "$from_results" ]; then
+  for m in $methods; do
+    train "$m"
+    if [ -n "$results" ] && [ "$(episodes_done "$root/$m")" -ge "$episodes" ]; then
+      save_row "$m" && echo "== $scenario/$m: saved to $results/$m"
+    fi
+  done
+fi
 
 unfinished=()
 for m in $methods; do
@@ -169,15 +187,11 @@ python3 "$(dirname "$0")/reproduce_table.py" "$scenario" "$evals" "$docs/$scenar
   --atoc-version "$("$atoc" --version 2>/dev/null || true)"
 echo "wrote $docs/$scenario.md$([ -f "$docs/$scenario-curves.png" ] && echo " and $docs/$scenario-curves.png")"
 
-# The networks behind each row: the newest checkpoint's online weights and state (which holds the
-# run config), the metrics, and the row's evaluation tables.
+# Every row again, with its evaluation table (unfinished runs too: the table marks them).
 if [ -n "$results" ]; then
   for m in $methods; do
-    ckpt="$(ls -d "$root/$m"/checkpoints/ckpt-* | sort | tail -1)"
-    dst="$results/$m"
-    rm -rf "$dst" && mkdir -p "$dst"
-    cp "$ckpt"/*.safetensors "$ckpt/state.json" "$root/$m/config.toml" "$root/$m/metrics.jsonl" "$dst/"
-    cp "$evals/$m".json "$dst/eval.json" 2>/dev/null || true
+    save_row "$m"
+    cp "$evals/$m".json "$results/$m/eval.json" 2>/dev/null || true
   done
   echo "copied the trained networks into $results/"
 fi

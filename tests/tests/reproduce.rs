@@ -57,7 +57,29 @@ fn reproduce_sh_trains_evaluates_and_tabulates_navigation_then_skips_finished_ru
     let (out, docs) = (tmp.path().join("runs"), tmp.path().join("docs"));
     // 24 episodes: three rounds of the 2 actors' 4 envs each, so the early rounds' episode reports
     // reach the metrics (for the figure) and the later ones train after the 8-episode warm-up.
-    reproduce("navigation", "atoc ddpg commnet bicnet", 24, &out, &docs);
+    let results = tmp.path().join("results");
+    let text = reproduce_with(
+        "navigation",
+        "atoc ddpg commnet bicnet",
+        24,
+        &out,
+        &docs,
+        &["--results", results.to_str().unwrap()],
+    );
+    for m in ["atoc", "ddpg", "commnet", "bicnet"] {
+        assert!(
+            text.contains(&format!("navigation/{m}: saved to")),
+            "{m}'s row is saved as soon as its run finishes:\n{text}"
+        );
+        for f in [
+            "agents.safetensors",
+            "state.json",
+            "metrics.jsonl",
+            "eval.json",
+        ] {
+            assert!(results.join(m).join(f).is_file(), "results/{m}/{f}");
+        }
+    }
     let md = read(&docs.join("navigation.md"));
     for row in [
         "ATOC",
