@@ -18,4 +18,4 @@ pub mod trainer;
 pub use crate::core::{LearnerCore, TeamSpec, Work};
 pub use service::{LearnerConfig, LearnerSummary, run};
 pub use settings::LearnerSettings;
-pub use trainer::{AttentionLabels, AttentionStats, Hyper, TeamTrainer};
+pub use trainer::{AttentionLabels, AttentionStats, Hyper, PhaseUpdate, TeamTrainer};

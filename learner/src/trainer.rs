@@ -40,6 +40,23 @@ impl AttentionLabels {
     }
 }
 
+/// How an update's two phases (agents that acted alone, agents that communicated) become
+/// optimiser steps.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PhaseUpdate {
+    /// Algorithm 1 as written: a critic step and an actor step per phase, so two Adam steps per
+    /// update whatever each phase's size. When nearly every agent communicates the solo phase
+    /// holds a handful of rows, and each of its full-size Adam steps follows the noise of those
+    /// few rows.
+    #[default]
+    #[serde(rename = "sequential")]
+    Sequential,
+    /// One critic step and one actor step over both phases' rows together, each row weighted
+    /// alike (each still acts through its own path: alone, or through its groups).
+    #[serde(rename = "joint")]
+    Joint,
+}
+
 /// Optimisation settings; defaults are the paper's.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(default, deny_unknown_fields)]
@@ -55,6 +72,8 @@ pub struct Hyper {
     pub attention_labels: AttentionLabels,
     /// Attention Adam steps on each episode's ΔQ batch.
     pub attention_passes: u32,
+    /// `"sequential"` (default, the paper's) or `"joint"`.
+    pub phase_update: PhaseUpdate,
 }
 
 impl Default for Hyper {
@@ -68,6 +87,7 @@ impl Default for Hyper {
             adam_epsilon: 1e-8,
             attention_labels: AttentionLabels::default(),
             attention_passes: 1,
+            phase_update: PhaseUpdate::default(),
         }
     }
 }
@@ -180,8 +200,23 @@ impl TeamTrainer {
             lr_actor: self.hyper.lr_actor,
         };
         let mut stats = UpdateStats::default();
-        for (critic_loss, q_mean, actor_loss) in steps.for_each_phase(&phases) {
+        // One phase (DDPG, CommNet, BiCNet, or an ATOC batch of one kind) is the same either way.
+        if self.hyper.phase_update == PhaseUpdate::Joint && phases.len() > 1 {
+            let (critic_loss, q_mean) =
+                critic_step_joint(steps.critic, steps.opt_critic, steps.lr_critic, &phases);
+            let critic_now = steps.critic.clone();
+            let actor_loss = actor_step_joint(
+                steps.actor,
+                steps.opt_actor,
+                steps.lr_actor,
+                &critic_now,
+                &phases,
+            );
             stats.add(critic_loss, actor_loss, q_mean);
+        } else {
+            for (critic_loss, q_mean, actor_loss) in steps.for_each_phase(&phases) {
+                stats.add(critic_loss, actor_loss, q_mean);
+            }
         }
         self.target_actor = soft_update(self.target_actor.clone(), &self.actor, self.hyper.tau);
         self.target_critic = soft_update(self.target_critic.clone(), &self.critic, self.hyper.tau);
@@ -471,6 +506,55 @@ fn actor_step(
         .q_with(p.obs.clone(), a, p.nb_actor.clone())
         .mean()
         .neg();
+    let loss_v = loss.clone().into_scalar::<f32>() as f64;
+    let grads = GradientsParams::from_grads(loss.backward(), &*actor);
+    *actor = opt.step(lr, actor.clone(), grads);
+    loss_v
+}
+
+/// One critic Adam step on the TD error of every phase's rows together; returns (loss, mean Q).
+fn critic_step_joint(
+    critic: &mut Critic,
+    opt: &mut ModuleOptimizer,
+    lr: f64,
+    phases: &[Phase],
+) -> (f64, f64) {
+    let rows: usize = phases.iter().map(|p| p.y.dims()[0]).sum();
+    let (mut q_sum, mut sq_sum): (Option<Tensor<1>>, Option<Tensor<1>>) = (None, None);
+    for p in phases {
+        let q = critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
+        let sq = (q.clone() - p.y.clone()).square().sum();
+        let qs = q.sum();
+        q_sum = Some(q_sum.map_or(qs.clone(), |s| s + qs));
+        sq_sum = Some(sq_sum.map_or(sq.clone(), |s| s + sq));
+    }
+    let n = rows as f32;
+    let q_mean = q_sum.expect("a phase").detach().into_scalar::<f32>() as f64 / rows as f64;
+    let loss = sq_sum.expect("a phase").div_scalar(n);
+    let loss_v = loss.clone().into_scalar::<f32>() as f64;
+    let grads = GradientsParams::from_grads(loss.backward(), &*critic);
+    *critic = opt.step(lr, critic.clone(), grads);
+    (loss_v, q_mean)
+}
+
+/// One actor Adam step maximising the mean of `Q(o, μ(o))` over every phase's rows, each row
+/// acting through its phase's plan; returns the loss.
+fn actor_step_joint(
+    actor: &mut ActorNet,
+    opt: &mut ModuleOptimizer,
+    lr: f64,
+    critic: &Critic,
+    phases: &[Phase],
+) -> f64 {
+    let rows: usize = phases.iter().map(|p| p.y.dims()[0]).sum();
+    let frozen = critic.clone().no_grad();
+    let mut q_sum: Option<Tensor<1>> = None;
+    for p in phases {
+        let a = actor.act(p.obs.clone(), &p.plan);
+        let qs = frozen.q_with(p.obs.clone(), a, p.nb_actor.clone()).sum();
+        q_sum = Some(q_sum.map_or(qs.clone(), |s| s + qs));
+    }
+    let loss = q_sum.expect("a phase").div_scalar(rows as f32).neg();
     let loss_v = loss.clone().into_scalar::<f32>() as f64;
     let grads = GradientsParams::from_grads(loss.backward(), &*actor);
     *actor = opt.step(lr, actor.clone(), grads);
