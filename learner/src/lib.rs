@@ -2,6 +2,7 @@
 //! publishing, checkpoints and metrics, as one process that talks to actors only through Zenoh.
 
 pub mod allocator;
+pub mod attention;
 pub mod batch;
 pub mod checkpoint;
 pub mod core;
@@ -12,10 +13,12 @@ pub mod replay;
 pub mod senders;
 pub mod service;
 pub mod settings;
+mod phase_steps;
 mod targets;
 pub mod trainer;
 
 pub use crate::core::{LearnerCore, TeamSpec, Work};
 pub use service::{LearnerConfig, LearnerSummary, run};
 pub use settings::LearnerSettings;
-pub use trainer::{AttentionLabels, AttentionStats, Hyper, PhaseUpdate, TeamTrainer};
+pub use attention::{AttentionLabels, AttentionStats};
+pub use trainer::{Hyper, PhaseUpdate, TeamTrainer};

@@ -1,6 +1,6 @@
 //! One team's learning state and its update: the paper's two DDPG phases (agents that acted alone,
 //! then agents that communicated, with gradients through the channel into every member's thought),
-//! soft targets, and the attention unit's binary classifier on normalised ΔQ.
+//! soft targets, and the attention unit's binary classifier on ΔQ.
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
@@ -8,51 +8,31 @@ use burn::tensor::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use atoc_model::{
-    ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, NeighbourInput,
-    Neighbourhood, ParamInit, TeamNets, tensor2,
+    ActorNet, Attention, CommPlan, Critic, Method, ModelConfig, NamedTensor, Neighbourhood,
+    ParamInit, TeamNets, tensor2,
 };
 
+pub use crate::attention::{AttentionLabels, AttentionStats, auc, min_max};
+use crate::attention::mean_std;
 use crate::batch::{NeighbourBanks, PhaseBatches, SubBatch};
+use crate::phase_steps::{Learners, Phase, StepLosses};
 use crate::targets::soft_update;
 
-/// How an episode's ΔQ become the attention unit's labels.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub enum AttentionLabels {
-    /// The paper's: ΔQ min-max normalised per episode to [0, 1]. Soft-label BCE then has its
-    /// optimum at the mean label, so `p` hovers there and the 0.5 threshold means little.
-    #[serde(rename = "minmax")]
-    MinMax,
-    /// `1[ΔQ > 0]`: `p` estimates P(communication helps | h), and 0.5 is the break-even point.
-    #[default]
-    #[serde(rename = "sign")]
-    Sign,
-}
-
-impl AttentionLabels {
-    pub fn labels(self, delta_q: &[f32]) -> Vec<f32> {
-        match self {
-            AttentionLabels::MinMax => min_max(delta_q),
-            AttentionLabels::Sign => delta_q
-                .iter()
-                .map(|&d| if d > 0.0 { 1.0 } else { 0.0 })
-                .collect(),
-        }
-    }
-}
-
 /// How an update's two phases (agents that acted alone, agents that communicated) become
-/// optimiser steps.
+/// optimiser steps. Methods with one phase (DDPG, CommNet, BiCNet) train identically under both.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PhaseUpdate {
     /// Algorithm 1 as written: a critic step and an actor step per phase, so two Adam steps per
-    /// update whatever each phase's size. When nearly every agent communicates the solo phase
-    /// holds a handful of rows, and each of its full-size Adam steps follows the noise of those
-    /// few rows.
-    #[default]
+    /// update whatever each phase's size. Where nearly every agent communicates, the solo phase
+    /// holds a handful of rows, and each update takes a full-size Adam step on the noise of those
+    /// few rows: always-on ATOC then learns far worse than DDPG (docs/results.md, "When
+    /// communication is needed"). Every ATOC run before 2026-12-20 trained this way.
     #[serde(rename = "sequential")]
     Sequential,
-    /// One critic step and one actor step over both phases' rows together, each row weighted
-    /// alike (each still acts through its own path: alone, or through its groups).
+    /// The default: one critic step and one actor step over both phases' rows together, each
+    /// row weighted alike and acting through its own path (alone, or through its groups) — the
+    /// same expected gradient as the two phases, without a step sized by the smaller one.
+    #[default]
     #[serde(rename = "joint")]
     Joint,
 }
@@ -72,7 +52,7 @@ pub struct Hyper {
     pub attention_labels: AttentionLabels,
     /// Attention Adam steps on each episode's ΔQ batch.
     pub attention_passes: u32,
-    /// `"sequential"` (default, the paper's) or `"joint"`.
+    /// `"joint"` (default) or `"sequential"` (Algorithm 1 as written).
     pub phase_update: PhaseUpdate,
 }
 
@@ -92,22 +72,7 @@ impl Default for Hyper {
     }
 }
 
-/// What one ΔQ batch (one actor-episode) told the attention unit, and how well it already knew.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct AttentionStats {
-    pub samples: usize,
-    pub dq_mean: f64,
-    pub dq_std: f64,
-    /// Share of samples with ΔQ > 0 (communication helped).
-    pub dq_positive: f64,
-    /// AUC of the attention's `p` for "ΔQ > 0" on this batch before training on it (0.5: no skill);
-    /// `None` when the batch holds only one class.
-    pub auc_before: Option<f64>,
-    /// BCE loss of the first pass.
-    pub loss: f64,
-}
-
-/// Losses of one update, averaged over the phases that ran.
+/// Losses of one update, averaged over its optimiser steps, and how many phases had rows.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct UpdateStats {
     pub critic_loss: f64,
@@ -117,11 +82,11 @@ pub struct UpdateStats {
 }
 
 impl UpdateStats {
-    fn add(&mut self, critic: f64, actor: f64, q: f64) {
+    fn add(&mut self, l: StepLosses) {
         let n = self.phases as f64;
-        self.critic_loss = (self.critic_loss * n + critic) / (n + 1.0);
-        self.actor_loss = (self.actor_loss * n + actor) / (n + 1.0);
-        self.q_mean = (self.q_mean * n + q) / (n + 1.0);
+        self.critic_loss = (self.critic_loss * n + l.critic) / (n + 1.0);
+        self.actor_loss = (self.actor_loss * n + l.actor) / (n + 1.0);
+        self.q_mean = (self.q_mean * n + l.q_mean) / (n + 1.0);
         self.phases += 1;
     }
 }
@@ -186,12 +151,19 @@ impl TeamTrainer {
         atoc_model::on_compute_pool(|| self.update_here(batch))
     }
 
-    /// Algorithm 1's update, top to bottom: for each phase (agents without communication, then
-    /// agents with it), update the critic by minimising L(θ^Q), then the actor and through it
-    /// the channel along ∇J(θ^μ) and ∇J(θ^g); then move the targets, θ' = τθ + (1-τ)θ'.
+    /// Algorithm 1's update (the paper's appendix), on one minibatch:
+    ///
+    /// 1. "Sample agents without communication", then "agents with communication": the batch's
+    ///    two phases, each with its TD target `y = r + γ·Q'(o', μ'(o'))` through the same groups,
+    ///    all formed before any network moves;
+    /// 2. per phase, "update the critic θ^Q by minimising L(θ^Q)" (mean `(Q(o, a) − y)²`), then
+    ///    "update the actor θ^μ" and, through every group member's thought, "the communication
+    ///    channel θ^g" along the sampled policy gradient of mean `Q(o, μ(o))`
+    ///    ([`PhaseUpdate::Joint`]: one critic step and one actor step over both phases' rows);
+    /// 3. "update the target networks: θ' = τθ + (1 − τ)θ'".
     fn update_here(&mut self, batch: &PhaseBatches) -> UpdateStats {
         let phases = self.phases(batch);
-        let mut steps = PhaseSteps {
+        let mut learners = Learners {
             critic: &mut self.critic,
             opt_critic: &mut self.opt_critic,
             lr_critic: self.hyper.lr_critic,
@@ -199,25 +171,13 @@ impl TeamTrainer {
             opt_actor: &mut self.opt_actor,
             lr_actor: self.hyper.lr_actor,
         };
+        let steps = match self.hyper.phase_update {
+            PhaseUpdate::Sequential => learners.per_phase_overlapped(&phases),
+            PhaseUpdate::Joint => learners.joint(&phases).into_iter().collect(),
+        };
         let mut stats = UpdateStats::default();
-        // One phase (DDPG, CommNet, BiCNet, or an ATOC batch of one kind) is the same either way.
-        if self.hyper.phase_update == PhaseUpdate::Joint && phases.len() > 1 {
-            let (critic_loss, q_mean) =
-                critic_step_joint(steps.critic, steps.opt_critic, steps.lr_critic, &phases);
-            let critic_now = steps.critic.clone();
-            let actor_loss = actor_step_joint(
-                steps.actor,
-                steps.opt_actor,
-                steps.lr_actor,
-                &critic_now,
-                &phases,
-            );
-            stats.add(critic_loss, actor_loss, q_mean);
-        } else {
-            for (critic_loss, q_mean, actor_loss) in steps.for_each_phase(&phases) {
-                stats.add(critic_loss, actor_loss, q_mean);
-            }
-        }
+        steps.into_iter().for_each(|l| stats.add(l));
+        stats.phases = phases.len() as u32;
         self.target_actor = soft_update(self.target_actor.clone(), &self.actor, self.hyper.tau);
         self.target_critic = soft_update(self.target_critic.clone(), &self.critic, self.hyper.tau);
         stats
@@ -388,17 +348,6 @@ impl TeamTrainer {
     }
 }
 
-/// One phase's minibatch on the autodiff device, with its TD targets and communication plan,
-/// and for the neighbours critic what the neighbours did (critic step) and do now (actor step).
-struct Phase {
-    obs: Tensor<2>,
-    act: Tensor<2>,
-    y: Tensor<2>,
-    plan: CommPlan,
-    nb_critic: Option<NeighbourInput>,
-    nb_actor: Option<NeighbourInput>,
-}
-
 /// One phase's forward passes needed before its TD target can be formed.
 struct Acted {
     next: Tensor<2>,
@@ -412,60 +361,6 @@ struct GlobalActions {
     now: Tensor<2>,
 }
 
-/// The networks one update trains, with their optimisers.
-struct PhaseSteps<'a> {
-    critic: &'a mut Critic,
-    opt_critic: &'a mut ModuleOptimizer,
-    lr_critic: f64,
-    actor: &'a mut ActorNet,
-    opt_actor: &'a mut ModuleOptimizer,
-    lr_actor: f64,
-}
-
-impl PhaseSteps<'_> {
-    /// `for p in phases { critic step on p; actor step on p }`, returning (critic loss, mean Q,
-    /// actor loss) per phase, with phase k's actor step run beside phase k+1's critic step. That
-    /// changes no number: actor(k) reads the critic as critic(k) left it (a copy taken then), and
-    /// critic(k+1) does not read the actor. Side by side, each fills the other's single-threaded
-    /// stretches (element-wise ops, autodiff bookkeeping) with matmul work.
-    fn for_each_phase(&mut self, phases: &[Phase]) -> Vec<(f64, f64, f64)> {
-        let Self {
-            critic,
-            opt_critic,
-            lr_critic,
-            actor,
-            opt_actor,
-            lr_actor,
-        } = self;
-        let (lr_c, lr_a) = (*lr_critic, *lr_actor);
-        let mut out = Vec::with_capacity(phases.len());
-        // The phase whose actor step is due, the critic its critic step left, and that step's result.
-        let mut due: Option<(&Phase, Critic, (f64, f64))> = None;
-        for p in phases {
-            let critic_result = match due.take() {
-                None => critic_step(critic, opt_critic, lr_c, p),
-                Some((prev, critic_after_prev, (c, q))) => {
-                    let (a, result) = rayon::join(
-                        || actor_step(actor, opt_actor, lr_a, &critic_after_prev, prev),
-                        || critic_step(critic, opt_critic, lr_c, p),
-                    );
-                    out.push((c, q, a));
-                    result
-                }
-            };
-            due = Some((p, critic.clone(), critic_result));
-        }
-        if let Some((last, critic_after_last, (c, q))) = due {
-            out.push((
-                c,
-                q,
-                actor_step(actor, opt_actor, lr_a, &critic_after_last, last),
-            ));
-        }
-        out
-    }
-}
-
 /// `f` on each of (at most two) items, the two side by side on the compute pool.
 fn side_by_side<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     match items {
@@ -475,138 +370,6 @@ fn side_by_side<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Ve
         }
         _ => items.iter().map(f).collect(),
     }
-}
-
-/// One critic Adam step on the TD error; returns (loss, mean Q).
-fn critic_step(critic: &mut Critic, opt: &mut ModuleOptimizer, lr: f64, p: &Phase) -> (f64, f64) {
-    let q = critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
-    let q_mean = q.clone().mean().into_scalar::<f32>() as f64;
-    let loss = (q - p.y.clone()).square().mean();
-    let loss_v = loss.clone().into_scalar::<f32>() as f64;
-    let grads = GradientsParams::from_grads(loss.backward(), &*critic);
-    *critic = opt.step(lr, critic.clone(), grads);
-    (loss_v, q_mean)
-}
-
-/// One actor Adam step maximising `Q(o, μ(o))`: the policy gradient through μ_II, the channel and
-/// μ_I of every group member; returns the loss. The critic enters as a frozen copy: its weight
-/// gradients would be thrown away, and skipping them saves about a tenth of an update's
-/// multiply-adds.
-fn actor_step(
-    actor: &mut ActorNet,
-    opt: &mut ModuleOptimizer,
-    lr: f64,
-    critic: &Critic,
-    p: &Phase,
-) -> f64 {
-    let a = actor.act(p.obs.clone(), &p.plan);
-    let loss = critic
-        .clone()
-        .no_grad()
-        .q_with(p.obs.clone(), a, p.nb_actor.clone())
-        .mean()
-        .neg();
-    let loss_v = loss.clone().into_scalar::<f32>() as f64;
-    let grads = GradientsParams::from_grads(loss.backward(), &*actor);
-    *actor = opt.step(lr, actor.clone(), grads);
-    loss_v
-}
-
-/// One critic Adam step on the TD error of every phase's rows together; returns (loss, mean Q).
-fn critic_step_joint(
-    critic: &mut Critic,
-    opt: &mut ModuleOptimizer,
-    lr: f64,
-    phases: &[Phase],
-) -> (f64, f64) {
-    let rows: usize = phases.iter().map(|p| p.y.dims()[0]).sum();
-    let (mut q_sum, mut sq_sum): (Option<Tensor<1>>, Option<Tensor<1>>) = (None, None);
-    for p in phases {
-        let q = critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
-        let sq = (q.clone() - p.y.clone()).square().sum();
-        let qs = q.sum();
-        q_sum = Some(q_sum.map_or(qs.clone(), |s| s + qs));
-        sq_sum = Some(sq_sum.map_or(sq.clone(), |s| s + sq));
-    }
-    let n = rows as f32;
-    let q_mean = q_sum.expect("a phase").detach().into_scalar::<f32>() as f64 / rows as f64;
-    let loss = sq_sum.expect("a phase").div_scalar(n);
-    let loss_v = loss.clone().into_scalar::<f32>() as f64;
-    let grads = GradientsParams::from_grads(loss.backward(), &*critic);
-    *critic = opt.step(lr, critic.clone(), grads);
-    (loss_v, q_mean)
-}
-
-/// One actor Adam step maximising the mean of `Q(o, μ(o))` over every phase's rows, each row
-/// acting through its phase's plan; returns the loss.
-fn actor_step_joint(
-    actor: &mut ActorNet,
-    opt: &mut ModuleOptimizer,
-    lr: f64,
-    critic: &Critic,
-    phases: &[Phase],
-) -> f64 {
-    let rows: usize = phases.iter().map(|p| p.y.dims()[0]).sum();
-    let frozen = critic.clone().no_grad();
-    let mut q_sum: Option<Tensor<1>> = None;
-    for p in phases {
-        let a = actor.act(p.obs.clone(), &p.plan);
-        let qs = frozen.q_with(p.obs.clone(), a, p.nb_actor.clone()).sum();
-        q_sum = Some(q_sum.map_or(qs.clone(), |s| s + qs));
-    }
-    let loss = q_sum.expect("a phase").div_scalar(rows as f32).neg();
-    let loss_v = loss.clone().into_scalar::<f32>() as f64;
-    let grads = GradientsParams::from_grads(loss.backward(), &*actor);
-    *actor = opt.step(lr, actor.clone(), grads);
-    loss_v
-}
-
-fn mean_std(v: &[f32]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
-    let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / n;
-    (mean, var.sqrt())
-}
-
-/// Area under the ROC curve of `scores` for the `positive` class (Mann–Whitney, ties count half);
-/// `None` when either class is empty.
-pub fn auc(scores: &[f32], positive: &[bool]) -> Option<f64> {
-    let mut order: Vec<usize> = (0..scores.len()).collect();
-    order.sort_by(|&a, &b| scores[a].total_cmp(&scores[b]));
-    // Average ranks (1-based) over runs of equal scores.
-    let mut rank = vec![0.0f64; scores.len()];
-    let mut i = 0;
-    while i < order.len() {
-        let mut j = i;
-        while j + 1 < order.len() && scores[order[j + 1]] == scores[order[i]] {
-            j += 1;
-        }
-        let r = (i + j) as f64 / 2.0 + 1.0;
-        order[i..=j].iter().for_each(|&k| rank[k] = r);
-        i = j + 1;
-    }
-    let n_pos = positive.iter().filter(|&&p| p).count() as f64;
-    let n_neg = positive.len() as f64 - n_pos;
-    if n_pos == 0.0 || n_neg == 0.0 {
-        return None;
-    }
-    let pos_ranks: f64 = rank
-        .iter()
-        .zip(positive)
-        .filter(|&(_, &p)| p)
-        .map(|(r, _)| r)
-        .sum();
-    Some((pos_ranks - n_pos * (n_pos + 1.0) / 2.0) / (n_pos * n_neg))
-}
-
-/// Min-max normalisation to [0, 1]; a constant input maps to 0.5 (no information either way).
-pub fn min_max(v: &[f32]) -> Vec<f32> {
-    let lo = v.iter().copied().fold(f32::INFINITY, f32::min);
-    let hi = v.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    if hi - lo <= f32::EPSILON * hi.abs().max(1.0) {
-        return vec![0.5; v.len()];
-    }
-    v.iter().map(|x| (x - lo) / (hi - lo)).collect()
 }
 
 #[cfg(test)]
@@ -639,6 +402,10 @@ mod tests {
     }
 
     fn trainer(critic: CriticKind) -> TeamTrainer {
+        trainer_with(critic, Method::Atoc, Hyper::default())
+    }
+
+    fn trainer_with(critic: CriticKind, method: Method, hyper: Hyper) -> TeamTrainer {
         let cfg = ModelConfig {
             thought_dim: 8,
             encoder_hidden: 8,
@@ -650,14 +417,63 @@ mod tests {
             critic_neighbours: 2,
             ..ModelConfig::new(OBS, 2)
         };
-        TeamTrainer::new(
-            "agents",
-            Method::Atoc,
-            cfg,
-            Hyper::default(),
-            3,
-            &atoc_model::cpu_device(),
-        )
+        TeamTrainer::new("agents", method, cfg, hyper, 3, &atoc_model::cpu_device())
+    }
+
+    fn joint() -> Hyper {
+        Hyper {
+            phase_update: PhaseUpdate::Joint,
+            ..Hyper::default()
+        }
+    }
+
+    #[test]
+    fn joint_update_is_one_critic_and_one_actor_step_over_every_row() {
+        let steps: Vec<JointStep> = (0..6).map(|i| step(i as f32)).collect();
+        let refs: Vec<&JointStep> = steps.iter().collect();
+        for kind in [CriticKind::Local, CriticKind::Neighbours] {
+            let mut t = trainer_with(kind, Method::Atoc, joint());
+            let b = split(&refs, Method::Atoc, N, OBS, 2, t.cfg.critic_slots());
+            assert!(b.solo.rows > 0 && b.comm.rows > 0, "both phases present");
+            // The loss of the one critic step: the mean squared TD error over both phases' rows.
+            let mut sq = 0.0f64;
+            for p in t.phases(&b) {
+                let q = t.critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
+                let d = atoc_model::to_vec((q - p.y.clone()).inner());
+                sq += d.iter().map(|&x| (x as f64).powi(2)).sum::<f64>();
+            }
+            let want = sq / (b.solo.rows + b.comm.rows) as f64;
+            let stats = t.update(&b);
+            assert_eq!(stats.phases, 2, "{kind:?}: both phases had rows");
+            // One step over every row reports the row-weighted mean (two steps would report
+            // the mean of the two phases' means, each after its own step).
+            assert!(
+                (stats.critic_loss - want).abs() < 1e-5 * want.max(1.0),
+                "{kind:?}: critic loss {} vs row mean {want}",
+                stats.critic_loss
+            );
+            assert!(stats.actor_loss.is_finite());
+        }
+    }
+
+    #[test]
+    fn joint_and_sequential_agree_bit_for_bit_on_a_single_phase() {
+        let steps: Vec<JointStep> = (0..4).map(|i| step(i as f32)).collect();
+        let refs: Vec<&JointStep> = steps.iter().collect();
+        for method in [Method::Ddpg, Method::BiCNet] {
+            let b = split(&refs, method, N, OBS, 2, 0);
+            let sequential = Hyper {
+                phase_update: PhaseUpdate::Sequential,
+                ..Hyper::default()
+            };
+            let mut seq = trainer_with(CriticKind::Local, method, sequential);
+            let mut joint = trainer_with(CriticKind::Local, method, joint());
+            for _ in 0..3 {
+                seq.update(&b);
+                joint.update(&b);
+            }
+            assert_eq!(seq.export(), joint.export(), "{method:?}");
+        }
     }
 
     /// TD targets of the solo phase (agents 2, 3) and the comm phase (agents 0, 1).
@@ -727,39 +543,5 @@ mod tests {
         );
     }
 
-    #[test]
-    fn auc_ranks_and_ties() {
-        assert_eq!(
-            auc(&[0.1, 0.2, 0.8, 0.9], &[false, false, true, true]),
-            Some(1.0)
-        );
-        assert_eq!(
-            auc(&[0.9, 0.8, 0.2, 0.1], &[false, false, true, true]),
-            Some(0.0)
-        );
-        assert_eq!(auc(&[0.5, 0.5], &[false, true]), Some(0.5));
-        assert_eq!(
-            auc(&[0.1, 0.4, 0.35, 0.8], &[false, false, true, true]),
-            Some(0.75)
-        );
-        assert_eq!(auc(&[0.1, 0.2], &[true, true]), None);
-    }
 
-    #[test]
-    fn sign_labels_are_one_where_communication_helped() {
-        assert_eq!(
-            AttentionLabels::Sign.labels(&[-0.2, 0.0, 0.3]),
-            vec![0.0, 0.0, 1.0]
-        );
-        assert_eq!(
-            AttentionLabels::MinMax.labels(&[-0.2, 0.0, 0.3]),
-            min_max(&[-0.2, 0.0, 0.3])
-        );
-    }
-
-    #[test]
-    fn min_max_maps_to_unit_interval() {
-        assert_eq!(min_max(&[2.0, 4.0, 3.0]), vec![0.0, 1.0, 0.5]);
-        assert_eq!(min_max(&[1.0, 1.0]), vec![0.5, 0.5]);
-    }
 }
