@@ -9,16 +9,16 @@ pub mod core;
 pub mod ingest;
 pub mod limiter;
 pub mod metrics;
+mod phase_steps;
 pub mod replay;
 pub mod senders;
 pub mod service;
 pub mod settings;
-mod phase_steps;
 mod targets;
 pub mod trainer;
 
 pub use crate::core::{LearnerCore, TeamSpec, Work};
+pub use attention::{AttentionLabels, AttentionStats};
 pub use service::{LearnerConfig, LearnerSummary, run};
 pub use settings::LearnerSettings;
-pub use attention::{AttentionLabels, AttentionStats};
 pub use trainer::{Hyper, PhaseUpdate, TeamTrainer};

@@ -99,7 +99,13 @@ impl Learners<'_> {
         }
         let (c, q) = critic_step(self.critic, self.opt_critic, self.lr_critic, phases);
         let critic_now = self.critic.clone();
-        let a = actor_step_rows(self.actor, self.opt_actor, self.lr_actor, &critic_now, phases);
+        let a = actor_step_rows(
+            self.actor,
+            self.opt_actor,
+            self.lr_actor,
+            &critic_now,
+            phases,
+        );
         Some(StepLosses {
             critic: c,
             q_mean: q,

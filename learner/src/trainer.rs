@@ -12,8 +12,8 @@ use atoc_model::{
     ParamInit, TeamNets, tensor2,
 };
 
-pub use crate::attention::{AttentionLabels, AttentionStats, auc, min_max};
 use crate::attention::mean_std;
+pub use crate::attention::{AttentionLabels, AttentionStats, auc, min_max};
 use crate::batch::{NeighbourBanks, PhaseBatches, SubBatch};
 use crate::phase_steps::{Learners, Phase, StepLosses};
 use crate::targets::soft_update;
@@ -438,7 +438,9 @@ mod tests {
             // The loss of the one critic step: the mean squared TD error over both phases' rows.
             let mut sq = 0.0f64;
             for p in t.phases(&b) {
-                let q = t.critic.q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
+                let q = t
+                    .critic
+                    .q_with(p.obs.clone(), p.act.clone(), p.nb_critic.clone());
                 let d = atoc_model::to_vec((q - p.y.clone()).inner());
                 sq += d.iter().map(|&x| (x as f64).powi(2)).sum::<f64>();
             }
@@ -542,6 +544,4 @@ mod tests {
             last.critic_loss
         );
     }
-
-
 }

@@ -28,6 +28,12 @@ impl ModuleVisitor for Collect<'_> {
     }
 }
 
+fn actor_grads(actor: &ActorNet, grads: &Gradients) -> Vec<f32> {
+    let mut c = Collect { grads, out: vec![] };
+    actor.visit(&mut c);
+    c.out
+}
+
 /// Actions of `n` rows under `plan` and the gradient of the critic's mean Q over them (the
 /// actor step's loss) with respect to every actor weight.
 fn actions_and_grads(
@@ -42,12 +48,7 @@ fn actions_and_grads(
     let a = actor.act(o.clone(), plan);
     let actions = to_vec(a.clone().inner());
     let grads = critic.q(o, a).mean().neg().backward();
-    let mut c = Collect {
-        grads: &grads,
-        out: vec![],
-    };
-    actor.visit(&mut c);
-    (actions, c.out)
+    (actions, actor_grads(actor, &grads))
 }
 
 fn nets() -> (ActorNet, Critic) {
@@ -118,17 +119,12 @@ fn overlapping_groups_equal_the_one_by_one_definition_in_gradients_too() {
     let h = actor.thoughts(o.clone());
     let a = actor.policy(h.clone(), actor.integrate_one_by_one(h, &groups));
     let a2 = to_vec(a.clone().inner());
-    let grads = critic.q(o, a).mean().neg().backward();
-    let mut c = Collect {
-        grads: &grads,
-        out: vec![],
-    };
-    actor.visit(&mut c);
+    let g2 = actor_grads(&actor, &critic.q(o, a).mean().neg().backward());
     assert!(max_diff(&a1, &a2) < 1e-6, "actions {}", max_diff(&a1, &a2));
-    let scale = c.out.iter().fold(0.0f32, |m, g| m.max(g.abs()));
+    let scale = g2.iter().fold(0.0f32, |m, g| m.max(g.abs()));
     assert!(
-        max_diff(&g1, &c.out) < 1e-5 * scale.max(1.0),
+        max_diff(&g1, &g2) < 1e-5 * scale.max(1.0),
         "gradients {} (largest {scale})",
-        max_diff(&g1, &c.out)
+        max_diff(&g1, &g2)
     );
 }
