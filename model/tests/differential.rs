@@ -23,8 +23,7 @@ impl ModuleVisitor for Collect<'_> {
             .val()
             .grad(self.grads)
             .expect("every actor weight has a gradient");
-        self.out
-            .extend(g.into_data().to_vec::<f32>().expect("f32 gradient"));
+        self.out.extend(to_vec(g));
     }
 }
 
@@ -71,7 +70,7 @@ fn one_group_of_every_row_in_index_order_is_bicnet_exactly() {
     let n = 7;
     let obs = rand_vec(&mut rng(31), n * small_cfg().obs_dim);
     let atoc = CommPlan::groups(&[Group::from_members((0..n).collect())], n);
-    let bicnet = CommPlan::bicnet(vec![0..n], n);
+    let bicnet = CommPlan::bicnet(std::iter::once(0..n).collect(), n);
     let (a1, g1) = actions_and_grads(&actor, &critic, &obs, n, &atoc);
     let (a2, g2) = actions_and_grads(&actor, &critic, &obs, n, &bicnet);
     assert_eq!(a1, a2, "actions");
