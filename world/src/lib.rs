@@ -17,6 +17,15 @@
 //! - pushball: own vel, pos; ball; at most 10 nearest agents within 1.0.
 //! - predator_prey: own vel, pos; 5 nearest predators; 3 nearest prey; 2 nearest landmarks.
 //!
+//! View radius (navigation, predator_prey; [`view`]): `view_radius` is unlimited by default (the
+//! layouts above, bit for bit). A finite radius `r` hides every agent and landmark whose centre is
+//! farther than `r` from the observer's: the nearest of those within `r` fill the slots, the
+//! rest stay zero, the observable field holds only same-team agents within `r`, and the
+//! observation gains one 0/1 "seen" flag per entity slot at its end, in slot order (navigation
+//! `4 + 5*obs_agents + 5*obs_landmarks`, 39 at the defaults; predator_prey
+//! `4 + 5*obs_predators + 5*obs_prey + 3*obs_landmarks`, 50). Rewards do not depend on it.
+//! Pushball has its own `obs_radius` for agents (1.0, no flags) and always sees the ball.
+//!
 //! Episode metrics (`EpisodeSummary::metrics`, by name):
 //! - navigation: `mean_reward` (over agents and steps), `collisions` (contact onsets between agent
 //!   pairs: a pair that touches, `d < r_a + r_b`, after a step and did not before it),
@@ -35,7 +44,8 @@
 //! Layout (docs/architecture.md, "World"): `world` and `vec_world` run episodes; `config` is
 //! the registry of scenarios; each scenario's config and rules live in its own file
 //! (`navigation`, `pushball`, `predator_prey`) and see only the view in `state`; below them
-//! sit `scenario` (the trait), `state`, `svg`, `grid`, `physics` and `check`.
+//! sit `scenario` (the trait), `state`, `view` (the view radius), `svg`, `grid`, `physics` and
+//! `check`.
 
 mod check;
 pub mod config;
@@ -49,6 +59,7 @@ mod scene;
 mod state;
 mod svg;
 mod vec_world;
+pub mod view;
 mod world;
 
 pub use config::{

@@ -8,6 +8,7 @@ use crate::check::{Check, ConfigError, MAX_AGENTS, MAX_OBSERVED};
 use crate::physics::{Bodies, PhysicsConfig, V2};
 use crate::scenario::{Scenario, uniform_in_square, write_own, write_rel};
 use crate::state::{Layout, Outputs, State, Tally, Team};
+use crate::view::{self, flag_dims, max_d2, write_flags};
 
 /// Cooperative navigation: N agents should occupy L landmarks without colliding.
 ///
@@ -17,9 +18,17 @@ use crate::state::{Layout, Outputs, State, Tally, Team};
 /// `obs_landmarks` nearest landmarks `[dx, dy, dvx, dvy]` (landmarks are static: `dv = -v_i`).
 /// Missing entries are zeros. The observable field is the observed agents.
 ///
-/// Reward after each step: `-d` (distance to the nearest landmark), minus `collision_penalty`
-/// when the agent touches another agent (`d < r_a + r_b`). Metrics: `mean_reward`,
-/// `collisions`, `occupied_pct` (see the crate docs).
+/// With a finite `view_radius` only agents and landmarks whose centre is within it are
+/// observed (the nearest of those, in the same slots; the rest stay zero), and the observation
+/// gains `obs_agents + obs_landmarks` flags at its end, one per slot in slot order (agents, then
+/// landmarks): 1 where the slot holds an entity, 0 where it is empty
+/// (`4 + 5*obs_agents + 5*obs_landmarks` f32, 39 at the other defaults). The observable field
+/// then holds only agents inside the radius. Unlimited (the default) is the layout above
+/// without flags.
+///
+/// Reward after each step: `-d` (distance to the nearest landmark, seen or not), minus
+/// `collision_penalty` when the agent touches another agent (`d < r_a + r_b`). Metrics:
+/// `mean_reward`, `collisions`, `occupied_pct` (see the crate docs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavigationConfig {
@@ -43,6 +52,12 @@ pub struct NavigationConfig {
     pub obs_agents: usize,
     /// Nearest landmarks in the observation, 4.
     pub obs_landmarks: usize,
+    /// Sight range: agents and landmarks whose centre is farther than this from the agent's are
+    /// not observed (slot zero, flag 0) and not in the observable field; a finite radius adds
+    /// the flags. Unlimited by default (`None`, written `"unlimited"`): every agent sees its k
+    /// nearest at any distance and the layout has no flags.
+    #[serde(with = "view::serde_radius")]
+    pub view_radius: Option<f32>,
     /// Extra penalty for a step in which the agent touches another agent, 1.0.
     pub collision_penalty: f32,
     /// A landmark is occupied when an agent centre is within this distance, 0.1.
@@ -66,6 +81,7 @@ impl Default for NavigationConfig {
             max_speed: None,
             obs_agents: 3,
             obs_landmarks: 4,
+            view_radius: None,
             collision_penalty: 1.0,
             occupy_radius: 0.1,
             episode_len: 50,
@@ -90,15 +106,18 @@ impl NavigationConfig {
         c.max_speed("max_speed", self.max_speed)?;
         c.count("obs_agents", self.obs_agents, 0, MAX_OBSERVED)?;
         c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
+        c.view_radius("view_radius", self.view_radius)?;
         c.non_negative("collision_penalty", self.collision_penalty)?;
         c.non_negative("occupy_radius", self.occupy_radius)?;
         c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
         self.physics.validate("navigation")
     }
 
-    /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and landmarks.
+    /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and
+    /// landmarks, then (finite `view_radius` only) one seen flag per slot.
     pub fn obs_dim(&self) -> usize {
-        4 + 4 * self.obs_agents + 4 * self.obs_landmarks
+        let slots = self.obs_agents + self.obs_landmarks;
+        4 + 4 * slots + flag_dims(self.view_radius, slots)
     }
 }
 
@@ -167,6 +186,9 @@ impl Scenario for NavigationConfig {
 
     fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
         let (d, k) = (self.obs_dim(), self.obs_agents);
+        let (seen_d2, radius) = (max_d2(self.view_radius), self.view_radius);
+        // Flags (finite radius only) follow the agent and landmark blocks.
+        let flags = 4 + 4 * (k + self.obs_landmarks);
         let l0 = state.landmarks().start;
         let [knn, knn_lm] = &mut out.knn;
         knn.reset(k);
@@ -178,16 +200,24 @@ impl Scenario for NavigationConfig {
             let (pi, vi) = (pos[i], vel[i]);
             let row = &mut out.obs[0][i * d..(i + 1) * d];
             write_own(row, pi, vi);
-            grid.knn(pi, f32::INFINITY, i as u32, knn);
+            grid.knn(pi, seen_d2, i as u32, knn);
             let found = knn.as_slice();
             for (slot, &(_, j)) in found.iter().enumerate() {
                 write_rel(row, 4 + 4 * slot, pi, vi, pos[j as usize], vel[j as usize]);
             }
+            write_flags(row, radius, flags, found.len());
             out.fields[0].set(i, found);
+            // Searched at any distance: the reward's nearest landmark need not be seen.
             landmark_grid.knn(pi, f32::INFINITY, u32::MAX, knn_lm);
             let lms = knn_lm.as_slice();
             let at = 4 + 4 * k;
-            for (slot, &(_, j)) in lms.iter().take(self.obs_landmarks).enumerate() {
+            let n_seen = lms
+                .iter()
+                .take(self.obs_landmarks)
+                .take_while(|e| radius.is_none() || e.0 <= seen_d2)
+                .count();
+            write_flags(row, radius, flags + k, n_seen);
+            for (slot, &(_, j)) in lms.iter().take(n_seen).enumerate() {
                 write_rel(
                     row,
                     at + 4 * slot,

@@ -9,6 +9,7 @@ use crate::check::{Check, ConfigError, MAX_AGENTS, MAX_OBSERVED};
 use crate::physics::{Bodies, PhysicsConfig, V2};
 use crate::scenario::{Scenario, uniform_in_square, write_own, write_rel};
 use crate::state::{Layout, Outputs, State, Tally, Team};
+use crate::view::{self, flag_dims, max_d2, write_flags};
 
 /// Landmarks spawn in this fraction of the arena (MPE `simple_tag` uses 0.9 of [-1, 1]).
 const LANDMARK_SPAWN: f32 = 0.9;
@@ -24,6 +25,14 @@ const CONTACT_STEPS: usize = 1;
 /// other prey as `[dx, dy, dvx, dvy]`, then the `obs_landmarks` nearest landmarks as `[dx, dy]`;
 /// each block nearest first, missing entries zeros. The observable field of a predator is its
 /// observed predators, of a prey its observed prey.
+///
+/// With a finite `view_radius` (one for both teams) only predators, prey and landmarks whose
+/// centre is within it are observed (the nearest of those, in the same slots; the rest stay
+/// zero), and the observation gains `obs_predators + obs_prey + obs_landmarks` flags at its end,
+/// one per slot in slot order (predators, prey, landmarks): 1 where the slot holds an entity, 0
+/// where it is empty (`4 + 5*obs_predators + 5*obs_prey + 3*obs_landmarks` f32, 50 at the
+/// other defaults). The observable field then holds only same-team agents inside the radius.
+/// Unlimited (the default) is the layout above without flags.
 ///
 /// Rewards after each step, per touching predator–prey pair (`d < r_a + r_b`): the predator
 /// gets `+catch_reward`, the prey `-catch_reward`. Each prey also gets `-f(|x|/W) - f(|y|/W)`
@@ -65,6 +74,12 @@ pub struct PredatorPreyConfig {
     pub obs_prey: usize,
     /// Nearest landmarks in the observation (rel pos only), 2.
     pub obs_landmarks: usize,
+    /// Sight range of every agent, both teams: predators, prey and landmarks whose centre is
+    /// farther than this are not observed (slot zero, flag 0) and not in the observable field; a
+    /// finite radius adds the flags. Unlimited by default (`None`, written `"unlimited"`): the k
+    /// nearest at any distance and no flags.
+    #[serde(with = "view::serde_radius")]
+    pub view_radius: Option<f32>,
     /// A predator gains and a prey loses this per touching predator–prey pair per step, 10.
     pub catch_reward: f32,
     /// Steps per episode, 100.
@@ -91,6 +106,7 @@ impl Default for PredatorPreyConfig {
             obs_predators: 5,
             obs_prey: 3,
             obs_landmarks: 2,
+            view_radius: None,
             catch_reward: 10.0,
             episode_len: 100,
             physics: PhysicsConfig::default(),
@@ -119,15 +135,20 @@ impl PredatorPreyConfig {
         c.count("obs_predators", self.obs_predators, 0, MAX_OBSERVED)?;
         c.count("obs_prey", self.obs_prey, 0, MAX_OBSERVED)?;
         c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
+        c.view_radius("view_radius", self.view_radius)?;
         c.non_negative("catch_reward", self.catch_reward)?;
         c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
         self.physics.validate("predator_prey")
     }
 
     /// Observation size (both teams): own vel + pos, predators and prey (rel pos + vel), landmarks
-    /// (rel pos).
+    /// (rel pos), then (finite `view_radius` only) one seen flag per slot.
     pub fn obs_dim(&self) -> usize {
-        4 + 4 * self.obs_predators + 4 * self.obs_prey + 2 * self.obs_landmarks
+        let slots = self.obs_predators + self.obs_prey + self.obs_landmarks;
+        4 + 4 * self.obs_predators
+            + 4 * self.obs_prey
+            + 2 * self.obs_landmarks
+            + flag_dims(self.view_radius, slots)
     }
 }
 
@@ -262,6 +283,9 @@ impl PredatorPreyConfig {
         let (pi, vi) = (pos[i], vel[i]);
         let row = &mut out.obs[team][local * d..(local + 1) * d];
         write_own(row, pi, vi);
+        let (seen_d2, radius) = (max_d2(self.view_radius), self.view_radius);
+        // Flags (finite radius only) follow the predator, prey and landmark blocks.
+        let mut flags = 4 + 4 * self.obs_predators + 4 * self.obs_prey + 2 * self.obs_landmarks;
         let mut at = 4;
         let knn = &mut out.knn[0];
         for (other, k) in [(0, self.obs_predators), (1, self.obs_prey)] {
@@ -272,8 +296,10 @@ impl PredatorPreyConfig {
                 u32::MAX
             };
             knn.reset(k);
-            state.grid(other).knn(pi, f32::INFINITY, exclude, knn);
+            state.grid(other).knn(pi, seen_d2, exclude, knn);
             let found = knn.as_slice();
+            write_flags(row, radius, flags, found.len());
+            flags += k;
             for (slot, &(_, j)) in found.iter().enumerate() {
                 let j = base + j as usize;
                 write_rel(row, at + 4 * slot, pi, vi, pos[j], vel[j]);
@@ -284,7 +310,8 @@ impl PredatorPreyConfig {
             at += 4 * k;
         }
         knn.reset(self.obs_landmarks);
-        state.landmark_grid().knn(pi, f32::INFINITY, u32::MAX, knn);
+        state.landmark_grid().knn(pi, seen_d2, u32::MAX, knn);
+        write_flags(row, radius, flags, knn.as_slice().len());
         let l0 = state.landmarks().start;
         for (slot, &(_, j)) in knn.as_slice().iter().enumerate() {
             let rel: V2 = pos[l0 + j as usize] - pi;

@@ -301,8 +301,8 @@ impl Outputs {
     }
 }
 
-/// The observable field of every agent of a team: the same-team agents in its observation,
-/// nearest first, `k` slots each.
+/// The observable field of every agent of a team: the same-team agents in its observation
+/// (within the view radius, where one is set), nearest first, `k` slots each.
 #[derive(Debug, Clone)]
 pub(crate) struct Field {
     k: usize,

@@ -21,7 +21,7 @@ pub struct TeamSpec {
     pub act_dim: usize,
 }
 
-/// A same-team agent in another agent's observation.
+/// A same-team agent in another agent's observation (so within its `view_radius`, where set).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Neighbour {
     /// Index of the agent within its team.
@@ -177,7 +177,9 @@ impl World {
         &self.out.obs[team]
     }
 
-    /// Each agent's observable field: the same-team agents in its observation, nearest first.
+    /// Each agent's observable field: the same-team agents in its observation, nearest first;
+    /// with a finite `view_radius` only those within it (ATOC initiators choose collaborators
+    /// from here).
     pub fn fields(&self, team: usize) -> Vec<Vec<Neighbour>> {
         let field = &self.out.fields[team];
         (0..self.teams[team].n_agents)

@@ -142,3 +142,127 @@ fn config_reads_from_a_tagged_map_with_defaults_and_rejects_unknown_fields() {
     );
     assert!(serde_json::from_str::<ScenarioConfig>(r#"{"scenario": "soccer"}"#).is_err());
 }
+
+#[test]
+fn a_view_radius_must_be_finite_and_positive() {
+    let nav = |r| {
+        ScenarioConfig::Navigation(NavigationConfig {
+            view_radius: Some(r),
+            ..Default::default()
+        })
+    };
+    let pp = |r| {
+        ScenarioConfig::PredatorPrey(PredatorPreyConfig {
+            view_radius: Some(r),
+            ..Default::default()
+        })
+    };
+    for (r, shown) in [
+        (0.0, "0"),
+        (-0.5, "-0.5"),
+        (f32::NAN, "NaN"),
+        (f32::INFINITY, "inf"),
+    ] {
+        for (cfg, field) in [
+            (nav(r), "navigation.view_radius"),
+            (pp(r), "predator_prey.view_radius"),
+        ] {
+            let e = err(cfg);
+            assert_eq!((e.field.as_str(), e.value.as_str()), (field, shown));
+            assert!(e.allowed.contains("finite and > 0"), "{e}");
+            assert!(e.allowed.contains("\"unlimited\""), "{e}");
+        }
+    }
+    for cfg in [nav(1e-3), pp(1e-3), nav(1e6)] {
+        VecWorld::new(&cfg, 1, 0).unwrap();
+    }
+}
+
+#[test]
+fn view_radius_reads_a_number_or_unlimited_and_defaults_to_unlimited() {
+    let radius = |json: &str| -> Result<Option<f32>, String> {
+        match serde_json::from_str::<ScenarioConfig>(json).map_err(|e| e.to_string())? {
+            ScenarioConfig::Navigation(c) => Ok(c.view_radius),
+            ScenarioConfig::PredatorPrey(c) => Ok(c.view_radius),
+            other => panic!("{other:?}"),
+        }
+    };
+    assert_eq!(radius(r#"{"scenario": "navigation"}"#), Ok(None));
+    assert_eq!(
+        radius(r#"{"scenario": "navigation", "view_radius": "unlimited"}"#),
+        Ok(None)
+    );
+    assert_eq!(
+        radius(r#"{"scenario": "navigation", "view_radius": null}"#),
+        Ok(None)
+    );
+    assert_eq!(
+        radius(r#"{"scenario": "navigation", "view_radius": 0.25}"#),
+        Ok(Some(0.25))
+    );
+    assert_eq!(
+        radius(r#"{"scenario": "predator_prey", "view_radius": 2}"#),
+        Ok(Some(2.0))
+    );
+    let e = radius(r#"{"scenario": "navigation", "view_radius": "far"}"#).unwrap_err();
+    assert!(e.contains("unlimited"), "{e}");
+    assert!(radius(r#"{"scenario": "navigation", "view_radius": "0.5"}"#).is_err());
+    // Written out, an unlimited view is named, and both forms read back as they were.
+    let default = serde_json::to_value(ScenarioConfig::default()).unwrap();
+    assert_eq!(default["view_radius"], "unlimited");
+    for cfg in [
+        ScenarioConfig::default(),
+        ScenarioConfig::Navigation(NavigationConfig {
+            view_radius: Some(0.4),
+            ..Default::default()
+        }),
+        ScenarioConfig::PredatorPrey(PredatorPreyConfig {
+            view_radius: Some(0.75),
+            ..Default::default()
+        }),
+    ] {
+        let json = serde_json::to_string(&cfg).unwrap();
+        assert_eq!(serde_json::from_str::<ScenarioConfig>(&json).unwrap(), cfg);
+        let toml = toml::to_string(&cfg).unwrap();
+        assert_eq!(
+            toml::from_str::<ScenarioConfig>(&toml).unwrap(),
+            cfg,
+            "{toml}"
+        );
+    }
+}
+
+#[test]
+fn toml_configs_list_the_view_radius_and_old_ones_still_parse() {
+    let toml_text = toml::to_string(&ScenarioConfig::predator_prey(60, 20)).unwrap();
+    assert!(
+        toml_text
+            .lines()
+            .any(|l| l == r#"view_radius = "unlimited""#),
+        "{toml_text}"
+    );
+    let with = |extra: &str| {
+        // A committed run config's scenario table from before view_radius existed.
+        let text = format!(
+            "scenario = \"navigation\"\nn_agents = 10\nn_landmarks = 10\narena = 1.0\n\
+             agent_radius = 0.05\nlandmark_radius = 0.05\nagent_mass = 1.0\naccel = 5.0\n\
+             obs_agents = 3\nobs_landmarks = 4\ncollision_penalty = 1.0\noccupy_radius = 0.1\n\
+             episode_len = 50\n{extra}\n[physics]\ndt = 0.1\ndamping = 0.25\n\
+             contact_force = 100.0\ncontact_margin = 0.001\n"
+        );
+        toml::from_str::<ScenarioConfig>(&text)
+    };
+    assert_eq!(with("").unwrap(), ScenarioConfig::navigation(10, 10));
+    let ScenarioConfig::Navigation(c) = with("view_radius = 0.5").unwrap() else {
+        unreachable!()
+    };
+    assert_eq!(c.view_radius, Some(0.5));
+    let ScenarioConfig::Navigation(c) = with("view_radius = 1").unwrap() else {
+        unreachable!()
+    };
+    assert_eq!(c.view_radius, Some(1.0));
+    assert!(with("view_radius = \"none\"").is_err());
+    // TOML's own inf reads, and validation refuses it by name.
+    let inf = with("view_radius = inf").unwrap();
+    assert_eq!(err(inf).field, "navigation.view_radius");
+}
