@@ -111,6 +111,38 @@ impl ScenarioConfig {
         self.scenario().episode_len()
     }
 
+    /// The view radius where the scenario has one (navigation, predator_prey): `Some(None)` for
+    /// unlimited, `Some(Some(r))` for `r`; `None` for pushball, whose agents see within
+    /// `obs_radius` instead.
+    pub fn view_radius(&self) -> Option<Option<f32>> {
+        match self {
+            Self::Navigation(c) => Some(c.view_radius),
+            Self::PredatorPrey(c) => Some(c.view_radius),
+            Self::Pushball(_) => None,
+        }
+    }
+
+    /// This scenario with view radius `r` (`None`: unlimited), checked; an error for pushball,
+    /// which has no view radius.
+    pub fn with_view_radius(&self, r: Option<f32>) -> Result<Self, ConfigError> {
+        let mut s = self.clone();
+        match &mut s {
+            Self::Navigation(c) => c.view_radius = r,
+            Self::PredatorPrey(c) => c.view_radius = r,
+            Self::Pushball(_) => {
+                let shown = r.map_or(crate::view::UNLIMITED.to_string(), |r| r.to_string());
+                return Err(ConfigError::new(
+                    "view_radius",
+                    shown,
+                    "set only for navigation or predator_prey (pushball's agents see within \
+                     obs_radius)",
+                ));
+            }
+        }
+        s.validate()?;
+        Ok(s)
+    }
+
     /// This scenario with `n` agents: navigation also gets `n` landmarks (the paper's transfer
     /// test), predator_prey `n` predators (the prey stay).
     pub fn with_agents(&self, n: usize) -> Self {

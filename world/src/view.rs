@@ -38,15 +38,27 @@ pub(crate) fn write_flags(row: &mut [f32], view_radius: Option<f32>, at: usize, 
     }
 }
 
+/// Reads a view radius as a flag gives it: `"unlimited"` or a number, finite and > 0.
+pub fn parse_radius(s: &str) -> Result<Option<f32>, ConfigError> {
+    let bad = || ConfigError::new("view_radius", s, ALLOWED);
+    if s.trim() == UNLIMITED {
+        return Ok(None);
+    }
+    let r: f32 = s.trim().parse().map_err(|_| bad())?;
+    if r.is_finite() && r > 0.0 {
+        Ok(Some(r))
+    } else {
+        Err(bad())
+    }
+}
+
+const ALLOWED: &str = "finite and > 0, or \"unlimited\" (the default) for no limit";
+
 impl Check<'_> {
     /// A view radius is unlimited or finite and > 0.
     pub(crate) fn view_radius(&self, field: &str, v: Option<f32>) -> Result<(), ConfigError> {
         match v {
-            Some(r) if !(r.is_finite() && r > 0.0) => Err(self.err(
-                field,
-                r,
-                &format!("finite and > 0, or \"{UNLIMITED}\" (the default) for no limit"),
-            )),
+            Some(r) if !(r.is_finite() && r > 0.0) => Err(self.err(field, r, ALLOWED)),
             _ => Ok(()),
         }
     }

@@ -266,3 +266,35 @@ fn toml_configs_list_the_view_radius_and_old_ones_still_parse() {
     let inf = with("view_radius = inf").unwrap();
     assert_eq!(err(inf).field, "navigation.view_radius");
 }
+
+#[test]
+fn a_flag_sets_the_view_radius_where_the_scenario_has_one() {
+    use atoc_world::view::parse_radius;
+    assert_eq!(parse_radius("unlimited"), Ok(None));
+    assert_eq!(parse_radius("0.5"), Ok(Some(0.5)));
+    for bad in ["0", "-1", "inf", "NaN", "far", ""] {
+        let e = parse_radius(bad).unwrap_err();
+        assert_eq!((e.field.as_str(), e.value.as_str()), ("view_radius", bad));
+        assert!(e.allowed.contains("finite and > 0"), "{e}");
+    }
+    let nav = ScenarioConfig::default()
+        .with_view_radius(Some(0.3))
+        .unwrap();
+    assert_eq!(nav.view_radius(), Some(Some(0.3)));
+    assert_eq!(
+        nav.with_view_radius(None).unwrap(),
+        ScenarioConfig::default()
+    );
+    let pp = ScenarioConfig::predator_prey(6, 2)
+        .with_view_radius(Some(1.0))
+        .unwrap();
+    assert_eq!(pp.view_radius(), Some(Some(1.0)));
+    let e = ScenarioConfig::predator_prey(6, 2)
+        .with_view_radius(Some(-1.0))
+        .unwrap_err();
+    assert_eq!(e.field, "predator_prey.view_radius");
+    let push = ScenarioConfig::pushball(5);
+    assert_eq!(push.view_radius(), None);
+    let e = push.with_view_radius(Some(0.5)).unwrap_err();
+    assert!(e.allowed.contains("obs_radius"), "{e}");
+}
