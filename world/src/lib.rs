@@ -45,7 +45,8 @@
 //! the registry of scenarios; each scenario's config and rules live in its own file
 //! (`navigation`, `pushball`, `predator_prey`) and see only the view in `state`; below them
 //! sit `scenario` (the trait), `state`, `view` (the view radius), `svg`, `grid`, `physics` and
-//! `check`.
+//! `check`. [`scripted`] holds the hand-written reference policies (the evaluation's ceilings),
+//! which read the public state.
 
 mod check;
 pub mod config;
@@ -56,6 +57,7 @@ pub mod predator_prey;
 mod pushball;
 mod scenario;
 mod scene;
+pub mod scripted;
 mod state;
 mod svg;
 mod vec_world;
