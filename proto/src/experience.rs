@@ -12,11 +12,31 @@ use crate::limits::{
 };
 use crate::validate::{check_len, check_range, check_schema, validate_name};
 
+/// The team whose stream paces a run: env steps, episodes and sequence numbers are counted on
+/// its batches. Every team sees every env step, so one team suffices; the first in the world's
+/// order is the one every scenario has.
+pub const PACE_TEAM: usize = 0;
+
 /// One communication group: agent indices in the order the channel saw them, initiator first.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct Group {
     pub initiator: u32,
     pub members: Vec<u32>,
+}
+
+impl Group {
+    /// A group of agent indices (an index is below [`crate::limits::MAX_AGENTS`], so it fits u32).
+    pub fn from_indices(initiator: usize, members: &[usize]) -> Self {
+        Group {
+            initiator: initiator as u32,
+            members: members.iter().map(|&m| m as u32).collect(),
+        }
+    }
+
+    /// The members as indices, in channel order.
+    pub fn member_indices(&self) -> Vec<usize> {
+        self.members.iter().map(|&m| m as usize).collect()
+    }
 }
 
 /// One joint step of one env: every agent's transition plus the groups in force.

@@ -4,11 +4,13 @@
 //! bytes for implementations in other languages.
 
 mod array;
+pub mod bounds;
 mod codec;
 mod error;
 mod experience;
 pub mod keys;
 pub mod limits;
+mod log_throttle;
 mod session;
 mod status;
 mod transport;
@@ -19,8 +21,9 @@ mod weights;
 pub use array::{F32Array, f32_le};
 pub use codec::{Message, decode, decode_from, encode, encode_checked};
 pub use error::ProtoError;
-pub use experience::{DeltaQBatch, ExperienceBatch, Group, Step};
+pub use experience::{DeltaQBatch, ExperienceBatch, Group, PACE_TEAM, Step};
 pub use limits::{MAX_STEPS_PER_BATCH, SCHEMA};
+pub use log_throttle::worth_logging;
 pub use secrecy::{ExposeSecret, SecretString};
 pub use session::{
     BLOCK_WAIT_BEFORE_CLOSE_US, MAX_ZENOH_MESSAGE, Mode, PEER_DEFAULT_LISTEN, SessionOptions,

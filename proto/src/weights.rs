@@ -20,6 +20,23 @@ pub struct NamedTensor {
     pub data: Vec<f32>,
 }
 
+impl NamedTensor {
+    /// A tensor of `shape` given in host sizes (each dimension is far below u32's range: a
+    /// tensor holds at most [`MAX_TENSOR_BYTES`]).
+    pub fn from_dims(name: String, shape: &[usize], data: Vec<f32>) -> Self {
+        NamedTensor {
+            name,
+            shape: shape.iter().map(|&d| d as u32).collect(),
+            data,
+        }
+    }
+
+    /// The shape in host sizes.
+    pub fn dims(&self) -> Vec<usize> {
+        self.shape.iter().map(|&d| d as usize).collect()
+    }
+}
+
 /// A full set of a team's network parameters at one learner version.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
