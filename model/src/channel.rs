@@ -105,15 +105,8 @@ pub(crate) fn recurrence(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Tens
 }
 
 /// One LSTM step's `(h, c)` from the gate pre-activations `z` (`[2, G, 4H]`, gates i, f, g, o)
-/// and the previous cell state (`None`: the zero state). On flex one fused kernel per half
-/// (crate::lstm_cell); elsewhere burn ops.
+/// and the previous cell state (`None`: the zero state), in burn ops.
 fn cell(z: Tensor<3>, c_prev: Option<Tensor<3>>, h: usize) -> (Tensor<3>, Tensor<3>) {
-    let [dirs, groups, _] = z.dims();
-    let c_zero = || Tensor::zeros([dirs, groups, h], &z.device());
-    let c_in = c_prev.clone().unwrap_or_else(c_zero);
-    if let Some(hc) = crate::lstm_cell::step(z.clone(), c_in) {
-        return hc;
-    }
     let o = activation::sigmoid(z.clone().narrow(2, 3 * h, h));
     let cand = activation::tanh(z.clone().narrow(2, 2 * h, h));
     let c = match c_prev {

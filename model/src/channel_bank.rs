@@ -12,84 +12,76 @@
 //! The arithmetic is the burn path's (crate::nets, `ActorNet::integrate`): per wave
 //! `proj = x · W_ih + b` per direction, the fused recurrence of crate::lstm_wave, and each
 //! member's output `[h_fwd, h_bwd]`. Only f32 flex tensors take this path; [`run`] returns
-//! `None` elsewhere (and under `ATOC_REFERENCE_OPS=1`).
+//! `None` elsewhere and while crate::dispatch's reference switch is on.
 
+use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
-use burn::backend::{Autodiff, Flex};
+use burn::backend::tensor::FloatTensor;
 use burn::tensor::Tensor;
 use std::borrow::Cow;
 
 use crate::channel::Channel;
+use crate::dispatch::{Ad, Fused, Kernel};
 use crate::fused::{Operand, gemm_into, product};
 use crate::lstm_cell::values;
-use crate::lstm_wave::{self, Forward, Shape, is_f32, tensor};
+use crate::lstm_wave::{self, Forward, Shape, tensor};
 use crate::plan::{GroupPlan, Wave};
 
 /// The bank after every wave of `plan`, `[n_rows + members of every wave, 2H]`: rows
 /// `0..n_rows` are `h`, then each wave's members' outputs in member order (the rows
-/// `GroupPlan`'s `final_loc` points into). `None` when the tensors are not f32 flex tensors.
+/// `GroupPlan`'s `final_loc` points into). `None` when burn ops must compute it (crate::dispatch).
 pub(crate) fn run(h: Tensor<2>, ch: &Channel, plan: &GroupPlan) -> Option<Tensor<2>> {
-    type Ad = Autodiff<Flex>;
-    if crate::fused::reference_requested() {
-        return None;
-    }
-    let params = [ch.w_ih.val(), ch.w_hh.val()];
-    let bias = ch.bias.val();
-    if let (Ok(x), Ok(wi), Ok(wh), Ok(b)) = (
-        h.clone().try_into_primitive::<Ad>(),
-        params[0].clone().try_into_primitive::<Ad>(),
-        params[1].clone().try_into_primitive::<Ad>(),
-        bias.clone().try_into_primitive::<Ad>(),
-    ) {
-        let prims = [x.primitive(), wi.primitive(), wh.primitive(), b.primitive()];
-        if !prims.iter().all(|t| is_f32(t)) {
-            return None;
+    let inputs = (h, ch.w_ih.val(), ch.w_hh.val(), ch.bias.val());
+    Some(match crate::dispatch::fused(Kernel::Bank, inputs)? {
+        Fused::Tracked(prims) => Tensor::from_primitive::<Ad>(tracked(prims, plan)),
+        Fused::Plain((x, wi, wh, b)) => {
+            let dims = Dims::of(&x, &wh);
+            let weights = [&wi, &wh, &b].map(values);
+            let (bank, _) = forward(&dims, &values(&x), &weights, plan.waves(), false);
+            let rows = dims.bank_rows(plan.waves());
+            Tensor::from_primitive::<Flex>(tensor(bank, [rows, dims.d]))
         }
-        let dims = Dims::of(prims[0], prims[2]);
-        let tracked = WavesBackward
-            .prepare::<NoCheckpointing>([x.node(), wi.node(), wh.node(), b.node()])
-            .compute_bound()
-            .stateful();
-        let weights = [prims[1], prims[2], prims[3]].map(values);
-        let keep = matches!(tracked, OpsKind::Tracked(_));
-        let (bank, forwards) = forward(&dims, &values(prims[0]), &weights, plan.waves(), keep);
-        let bank = tensor(bank, [dims.bank_rows(plan.waves()), dims.d]);
-        let out = match tracked {
-            OpsKind::Tracked(prep) => {
-                let saved = Saved {
-                    dims,
-                    waves: std::sync::Arc::clone(plan.waves()),
-                    forwards,
-                    w_ih: prims[1].clone(),
-                    w_hh: prims[2].clone(),
-                    bank: bank.clone(),
-                };
-                prep.finish(saved, bank)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(bank),
-        };
-        return Some(Tensor::from_primitive::<Ad>(out));
+    })
+}
+
+/// The bank with a backward node on the autodiff device (`x, w_ih, w_hh, bias`).
+fn tracked(
+    (x, wi, wh, b): (
+        FloatTensor<Ad>,
+        FloatTensor<Ad>,
+        FloatTensor<Ad>,
+        FloatTensor<Ad>,
+    ),
+    plan: &GroupPlan,
+) -> FloatTensor<Ad> {
+    let prims = [x.primitive(), wi.primitive(), wh.primitive(), b.primitive()];
+    let dims = Dims::of(prims[0], prims[2]);
+    let tracked = WavesBackward
+        .prepare::<NoCheckpointing>([x.node(), wi.node(), wh.node(), b.node()])
+        .compute_bound()
+        .stateful();
+    let weights = [prims[1], prims[2], prims[3]].map(values);
+    let keep = matches!(tracked, OpsKind::Tracked(_));
+    let (bank, forwards) = forward(&dims, &values(prims[0]), &weights, plan.waves(), keep);
+    let bank = tensor(bank, [dims.bank_rows(plan.waves()), dims.d]);
+    match tracked {
+        OpsKind::Tracked(prep) => {
+            let saved = Saved {
+                dims,
+                waves: std::sync::Arc::clone(plan.waves()),
+                forwards,
+                w_ih: prims[1].clone(),
+                w_hh: prims[2].clone(),
+                bank: bank.clone(),
+            };
+            prep.finish(saved, bank)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(bank),
     }
-    let (Ok(x), Ok(wi), Ok(wh), Ok(b)) = (
-        h.try_into_primitive::<Flex>(),
-        params[0].clone().try_into_primitive::<Flex>(),
-        params[1].clone().try_into_primitive::<Flex>(),
-        bias.try_into_primitive::<Flex>(),
-    ) else {
-        return None;
-    };
-    if ![&x, &wi, &wh, &b].iter().all(|t| is_f32(t)) {
-        return None;
-    }
-    let dims = Dims::of(&x, &wh);
-    let weights = [&wi, &wh, &b].map(values);
-    let (bank, _) = forward(&dims, &values(&x), &weights, plan.waves(), false);
-    let rows = dims.bank_rows(plan.waves());
-    Some(Tensor::from_primitive::<Flex>(tensor(bank, [rows, dims.d])))
 }
 
 /// `n` rows of thoughts `d = 2H` wide, and the hidden size `H`.

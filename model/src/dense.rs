@@ -8,19 +8,22 @@
 //! and the ReLU runs in place; backward is one masked pass that also sums the bias gradient, then
 //! the two matmuls. Passes over rows are split over the compute pool when large.
 //!
-//! Only the flex backend takes this path; elsewhere [`linear_relu`] is burn's `Linear` + `relu`.
+//! Only the flex backend takes this path, while crate::dispatch allows fused kernels; otherwise
+//! [`linear_relu`] is burn's `Linear` + `relu`.
 
+use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
-use burn::backend::{Autodiff, Flex};
+use burn::backend::tensor::FloatTensor;
 use burn::nn::Linear;
 use burn::tensor::activation::relu;
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
 
+use crate::dispatch::{Ad, Fused, Kernel};
 use crate::fused::{Operand, gemm_into, is_parallel, product};
 use crate::lstm_cell::values;
 
@@ -37,50 +40,30 @@ pub fn linear_relu(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
 }
 
 fn fused(x: Tensor<2>, w: Tensor<2>, b: Tensor<1>) -> Option<Tensor<2>> {
-    type Ad = Autodiff<Flex>;
-    if crate::fused::reference_requested() {
-        return None;
-    }
-    if let (Ok(xp), Ok(wp), Ok(bp)) = (
-        x.clone().try_into_primitive::<Ad>(),
-        w.clone().try_into_primitive::<Ad>(),
-        b.clone().try_into_primitive::<Ad>(),
-    ) {
-        if ![xp.primitive(), wp.primitive(), bp.primitive()]
-            .iter()
-            .all(|t| t.dtype() == DType::F32)
-        {
-            return None;
+    Some(match crate::dispatch::fused(Kernel::Dense, (x, w, b))? {
+        Fused::Tracked(prims) => Tensor::from_primitive::<Ad>(tracked(prims)),
+        Fused::Plain((x, w, b)) => Tensor::from_primitive::<Flex>(forward(&x, &w, &b)),
+    })
+}
+
+/// The layer's output with a backward node on the autodiff device.
+fn tracked((x, w, b): (FloatTensor<Ad>, FloatTensor<Ad>, FloatTensor<Ad>)) -> FloatTensor<Ad> {
+    let out = forward(x.primitive(), w.primitive(), b.primitive());
+    match DenseReluBackward
+        .prepare::<NoCheckpointing>([x.node(), w.node(), b.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let saved = Saved {
+                x: x.primitive().clone(),
+                w: w.primitive().clone(),
+                out: out.clone(),
+            };
+            prep.finish(saved, out)
         }
-        let out = forward(xp.primitive(), wp.primitive(), bp.primitive());
-        let out = match DenseReluBackward
-            .prepare::<NoCheckpointing>([xp.node(), wp.node(), bp.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let saved = Saved {
-                    x: xp.primitive().clone(),
-                    w: wp.primitive().clone(),
-                    out: out.clone(),
-                };
-                prep.finish(saved, out)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        };
-        return Some(Tensor::from_primitive::<Ad>(out));
+        OpsKind::UnTracked(prep) => prep.finish(out),
     }
-    let (Ok(xp), Ok(wp), Ok(bp)) = (
-        x.try_into_primitive::<Flex>(),
-        w.try_into_primitive::<Flex>(),
-        b.try_into_primitive::<Flex>(),
-    ) else {
-        return None;
-    };
-    if ![&xp, &wp, &bp].iter().all(|t| t.dtype() == DType::F32) {
-        return None;
-    }
-    Some(Tensor::from_primitive::<Flex>(forward(&xp, &wp, &bp)))
 }
 
 /// `(rows, d_in, d_out)` of the layer, checked.

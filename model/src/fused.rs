@@ -1,14 +1,6 @@
-//! What the fused flex ops (crate::lstm_wave, crate::dense) share: the switch back to burn ops
-//! and a safe wrapper around the `gemm` call that burn-flex itself multiplies with.
-
-/// `ATOC_REFERENCE_OPS=1` in the environment turns the fused wave and dense ops off: the channel's
-/// recurrence and the ReLU layers run in burn ops, the arithmetic the fused ops are tested
-/// against, so a benchmark can measure both paths in one binary on one host
-/// (docs/performance.md). Read once per process.
-pub(crate) fn reference_requested() -> bool {
-    static REFERENCE: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *REFERENCE.get_or_init(|| std::env::var_os("ATOC_REFERENCE_OPS").is_some_and(|v| v == "1"))
-}
+//! What the fused flex kernels (crate::dense, crate::lstm_wave, crate::channel_bank) share for
+//! their matrix products: a safe wrapper around the `gemm` call that burn-flex itself multiplies
+//! with. (Whether a fused kernel runs at all is crate::dispatch's choice.)
 
 /// A matrix operand of [`gemm_into`]: a slice with its row and column strides.
 #[derive(Clone, Copy)]

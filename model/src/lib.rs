@@ -8,6 +8,7 @@ pub mod config;
 pub mod delta_q;
 mod dense;
 pub mod device;
+pub mod dispatch;
 mod fused;
 pub mod grouping;
 pub mod init;

@@ -17,80 +17,64 @@
 //! same row order. The arithmetic is the channel's step by step: `z_t = proj_t + h_{t-1}·W_hh`
 //! (no recurrent term at t = 0, the zero state), then the fused cell of crate::lstm_cell.
 //!
-//! Only the flex backend takes this path; [`run`] returns `None` elsewhere.
+//! Only the flex backend takes this path, while crate::dispatch allows fused kernels; [`run`]
+//! returns `None` otherwise.
 
+use burn::backend::Flex;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
 use burn::backend::flex::FlexTensor;
-use burn::backend::{Autodiff, Flex};
-use burn::tensor::{DType, Tensor, TensorData};
+use burn::backend::tensor::FloatTensor;
+use burn::tensor::{Tensor, TensorData};
+
+use crate::dispatch::{Ad, Fused, Kernel};
 
 use crate::fused::{Operand, gemm_into};
 use crate::lstm_cell::{kernels, values};
 
 /// The wave's hidden states from its input projections and recurrent weights, or `None` when
-/// the tensors are not f32 flex tensors.
+/// burn ops must compute them (crate::dispatch).
 pub(crate) fn run(proj: Tensor<3>, w_hh: Tensor<3>, steps: usize) -> Option<Tensor<3>> {
-    type Ad = Autodiff<Flex>;
-    if crate::fused::reference_requested() {
-        return None;
-    }
-    if let (Ok(p), Ok(w)) = (
-        proj.clone().try_into_primitive::<Ad>(),
-        w_hh.clone().try_into_primitive::<Ad>(),
-    ) {
-        if !is_f32(p.primitive()) || !is_f32(w.primitive()) {
-            return None;
+    Some(match crate::dispatch::fused(Kernel::Wave, (proj, w_hh))? {
+        Fused::Tracked((p, w)) => Tensor::from_primitive::<Ad>(tracked(p, w, steps)),
+        Fused::Plain((p, w)) => {
+            let shape = Shape::of(&p, &w, steps);
+            let fwd = forward(&shape, values(&p).into_owned(), &values(&w));
+            Tensor::from_primitive::<Flex>(tensor(fwd.h, [2, shape.rows(), shape.h]))
         }
-        let shape = Shape::of(p.primitive(), w.primitive(), steps);
-        let Forward { a, c, tc, h } = forward(
-            &shape,
-            values(p.primitive()).into_owned(),
-            &values(w.primitive()),
-        );
-        let (na, nh) = (a.len(), h.len());
-        let h = tensor(h, [2, shape.rows(), shape.h]);
-        let out = match WaveBackward
-            .prepare::<NoCheckpointing>([p.node(), w.node()])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => {
-                let saved = Saved {
-                    shape,
-                    w_hh: w.primitive().clone(),
-                    a: tensor(a, [na]),
-                    c: tensor(c, [nh]),
-                    tc: tensor(tc, [nh]),
-                    h: h.clone(),
-                };
-                prep.finish(saved, h)
-            }
-            OpsKind::UnTracked(prep) => prep.finish(h),
-        };
-        return Some(Tensor::from_primitive::<Ad>(out));
-    }
-    let (Ok(p), Ok(w)) = (
-        proj.try_into_primitive::<Flex>(),
-        w_hh.try_into_primitive::<Flex>(),
-    ) else {
-        return None;
-    };
-    if !is_f32(&p) || !is_f32(&w) {
-        return None;
-    }
-    let shape = Shape::of(&p, &w, steps);
-    let fwd = forward(&shape, values(&p).into_owned(), &values(&w));
-    Some(Tensor::from_primitive::<Flex>(tensor(
-        fwd.h,
-        [2, shape.rows(), shape.h],
-    )))
+    })
 }
 
-pub(crate) fn is_f32(t: &FlexTensor) -> bool {
-    t.dtype() == DType::F32
+/// The hidden states with a backward node on the autodiff device.
+fn tracked(p: FloatTensor<Ad>, w: FloatTensor<Ad>, steps: usize) -> FloatTensor<Ad> {
+    let shape = Shape::of(p.primitive(), w.primitive(), steps);
+    let Forward { a, c, tc, h } = forward(
+        &shape,
+        values(p.primitive()).into_owned(),
+        &values(w.primitive()),
+    );
+    let (na, nh) = (a.len(), h.len());
+    let h = tensor(h, [2, shape.rows(), shape.h]);
+    match WaveBackward
+        .prepare::<NoCheckpointing>([p.node(), w.node()])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => {
+            let saved = Saved {
+                shape,
+                w_hh: w.primitive().clone(),
+                a: tensor(a, [na]),
+                c: tensor(c, [nh]),
+                tc: tensor(tc, [nh]),
+                h: h.clone(),
+            };
+            prep.finish(saved, h)
+        }
+        OpsKind::UnTracked(prep) => prep.finish(h),
+    }
 }
 
 pub(crate) fn tensor<const D: usize>(data: Vec<f32>, shape: [usize; D]) -> FlexTensor {
