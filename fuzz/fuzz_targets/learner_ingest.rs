@@ -2,7 +2,8 @@
 //! Hostile but well-formed input: the fuzzer's bytes steer a generator of experience and ΔQ
 //! messages (extreme finite values in every float field, wrong shapes, invented actor names,
 //! groups with any indices, out-of-order sequence numbers). Each message goes through `encode`
-//! and `decode`, so only what a real subscriber would accept reaches `LearnerCore::ingest_*`;
+//! and `decode`, so only what a real subscriber would accept reaches the learner's intake (`wire::Intake`) and
+//! through it `LearnerCore::ingest_*`;
 //! then the core works. Nothing may panic, the sender book stays bounded, and the networks the
 //! learner would publish or checkpoint stay finite.
 //!
@@ -12,6 +13,7 @@
 use std::collections::BTreeMap;
 
 use atoc_learner::senders::MAX_SENDERS;
+use atoc_learner::wire::{self, Intake};
 use atoc_learner::{Hyper, LearnerCore, LearnerSettings, TeamSpec};
 use atoc_model::{CriticKind, LoneRule, Method, ModelConfig};
 use atoc_proto::{DeltaQBatch, ExperienceBatch, F32Array, Group, Message, Step, decode, encode};
@@ -191,7 +193,7 @@ fn core(critic: CriticKind, method: Method) -> LearnerCore {
         // m = 1: a generated group of all three agents is one too large.
         max_group: 2,
     };
-    LearnerCore::new(RUN, method, vec![team], settings, 7)
+    LearnerCore::new(method, atoc_proto::PACE_TEAM, vec![team], settings, 7)
 }
 
 fn run(u: &mut Unstructured) -> Result<()> {
@@ -203,24 +205,26 @@ fn run(u: &mut Unstructured) -> Result<()> {
         0
     };
     let mut c = core(critic, method);
+    let mut intake = Intake::new(RUN);
     let messages = u.int_in_range(1..=MAX_MESSAGES)?;
     for _ in 0..messages {
         if u.int_in_range(0..=3)? == 0 {
             if let Some(m) = over_the_wire(&delta_q(u)?) {
                 let key = atoc_proto::keys::dq(RUN, TEAM, &m.actor);
-                let _ = c.ingest_delta_q(&key, m);
+                let _ = intake.delta_q(&mut c, &key, m);
             }
         } else if let Some(m) = over_the_wire(&experience(u, slots)?) {
             let key = atoc_proto::keys::experience(RUN, TEAM, &m.actor);
-            let _ = c.ingest_experience(&key, &m);
+            let _ = intake.experience(&mut c, &key, &m);
         }
         for _ in 0..u.int_in_range(0..=MAX_STEPS)? {
             c.step();
         }
     }
-    let status = c.status(BTreeMap::new());
+    let status = intake.status(&c, BTreeMap::new());
     assert!(status.per_actor.len() <= MAX_SENDERS);
-    for w in c.weights() {
+    let published = c.publish();
+    for w in wire::weights(c.method(), c.teams(), published) {
         for t in &w.tensors {
             assert!(
                 t.data.iter().all(|v| v.is_finite()),

@@ -6,8 +6,8 @@ pub mod attention;
 pub mod batch;
 pub mod checkpoint;
 pub mod core;
-pub mod ingest;
 pub mod limiter;
+mod links;
 pub mod metrics;
 mod phase_steps;
 pub mod replay;
@@ -16,6 +16,7 @@ pub mod service;
 pub mod settings;
 mod targets;
 pub mod trainer;
+pub mod wire;
 
 pub use crate::core::{LearnerCore, TeamSpec, Work};
 pub use attention::{AttentionLabels, AttentionStats};

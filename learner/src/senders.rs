@@ -9,7 +9,15 @@
 
 use std::collections::BTreeMap;
 
-use atoc_proto::ActorCounts;
+/// What the learner received from one sender.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SenderCounts {
+    pub batches: u64,
+    /// Joint env steps received on the paced stream.
+    pub steps: u64,
+    /// Highest sequence number received on the paced stream.
+    pub last_seq: u64,
+}
 
 /// Senders remembered at most (well inside the status message's map limit).
 pub const MAX_SENDERS: usize = 256;
@@ -17,7 +25,7 @@ pub const MAX_SENDERS: usize = 256;
 #[derive(Debug, Clone)]
 pub struct SenderBook {
     capacity: usize,
-    counts: BTreeMap<String, ActorCounts>,
+    counts: BTreeMap<String, SenderCounts>,
     /// When each sender was last heard, in batches received (a logical clock).
     heard: BTreeMap<String, u64>,
     clock: u64,
@@ -70,7 +78,7 @@ impl SenderBook {
         }
     }
 
-    pub fn counts(&self) -> &BTreeMap<String, ActorCounts> {
+    pub fn counts(&self) -> &BTreeMap<String, SenderCounts> {
         &self.counts
     }
 

@@ -11,19 +11,15 @@ use anyhow::{Context, Result};
 use tokio::runtime::Runtime;
 
 use atoc_model::Method;
-use atoc_proto::zenoh::Session;
-use atoc_proto::zenoh::pubsub::Publisher;
-use atoc_proto::zenoh::query::Queryable;
-use atoc_proto::{
-    ActorStatus, DeltaQBatch, ExperienceBatch, LatestBytes, LearnerStatus, MessageQueue, Received,
-    SessionOptions, keys,
-};
+use atoc_proto::{ActorStatus, LearnerStatus, Received, SessionOptions};
 
 use crate::checkpoint;
 pub use crate::core::TeamSpec;
 use crate::core::{AttentionDone, LearnerCore, Work};
+use crate::links::{Links, SMALL_QUEUE};
 use crate::metrics::{DeltaQLine, EpisodeLine, IntervalLine, MetricsLog};
 use crate::settings::LearnerSettings;
+use crate::wire::{self, Intake, Reject};
 
 /// Everything one learner process needs.
 #[derive(Debug, Clone)]
@@ -50,70 +46,11 @@ pub struct LearnerSummary {
     pub reason: String,
 }
 
-/// Queue sizes: bounded so a slow learner pushes back on actors instead of growing without limit.
-const EXP_QUEUE: usize = 256;
-const SMALL_QUEUE: usize = 64;
 /// Experience batches taken per loop turn, so updates keep flowing under a flood of data.
 const INGEST_PER_TURN: usize = 64;
 const STATUS_EVERY: Duration = Duration::from_millis(50);
 /// How long a learner that reached its budget still waits for the actors' last episode reports.
 const REPORT_WAIT: Duration = Duration::from_millis(2500);
-
-struct Links {
-    session: Session,
-    exp: MessageQueue<ExperienceBatch>,
-    dq: MessageQueue<DeltaQBatch>,
-    actor_status: MessageQueue<ActorStatus>,
-    weights_pub: Vec<Arc<Publisher<'static>>>,
-    weights_latest: Vec<LatestBytes>,
-    status_pub: Publisher<'static>,
-    status_latest: LatestBytes,
-    _queryables: Vec<Queryable<()>>,
-}
-
-impl Links {
-    async fn open(cfg: &LearnerConfig) -> Result<Self> {
-        let session = atoc_proto::open_session(&cfg.session)
-            .await
-            .with_context(|| cfg.session.open_hint("learner"))?;
-        let run = &cfg.run;
-        let exp = MessageQueue::subscribe(&session, &keys::experience_all(run), EXP_QUEUE).await?;
-        let dq = MessageQueue::subscribe(&session, &keys::dq_all(run), SMALL_QUEUE).await?;
-        let actor_status =
-            MessageQueue::subscribe(&session, &keys::actor_status_all(run), SMALL_QUEUE).await?;
-        let mut weights_pub = Vec::new();
-        let mut weights_latest = Vec::new();
-        let mut queryables = Vec::new();
-        for t in &cfg.teams {
-            let key = keys::weights(run, &t.name);
-            // Drop, not Block: weights are latest-wins state (actors keep only the newest and the
-            // next set follows within `publish_every_s`), and with Block one actor's cut or
-            // congested link stalled the whole learner in this put (tests/faults.rs, link cut).
-            weights_pub.push(Arc::new(
-                atoc_proto::status_publisher(&session, &key).await?,
-            ));
-            let latest = LatestBytes::default();
-            queryables.push(atoc_proto::serve_latest(&session, &key, latest.clone()).await?);
-            weights_latest.push(latest);
-        }
-        let status_key = keys::learner_status(run);
-        let status_pub = atoc_proto::status_publisher(&session, &status_key).await?;
-        let status_latest = LatestBytes::default();
-        queryables
-            .push(atoc_proto::serve_latest(&session, &status_key, status_latest.clone()).await?);
-        Ok(Self {
-            session,
-            exp,
-            dq,
-            actor_status,
-            weights_pub,
-            weights_latest,
-            status_pub,
-            status_latest,
-            _queryables: queryables,
-        })
-    }
-}
 
 /// What the service measures itself over a metrics interval (the core sums the rest).
 #[derive(Debug)]
@@ -148,6 +85,8 @@ struct Learner {
     rt: Runtime,
     links: Links,
     core: LearnerCore,
+    /// The core's adapter to the wire: checks, conversions and their refusal counts.
+    intake: Intake,
     metrics: MetricsLog,
     timing: Timing,
     started: Instant,
@@ -194,8 +133,8 @@ impl Learner {
             .enable_all()
             .build()?;
         let mut core = LearnerCore::new(
-            &cfg.run,
             cfg.method,
+            atoc_proto::PACE_TEAM,
             cfg.teams.clone(),
             cfg.settings.clone(),
             cfg.seed,
@@ -211,13 +150,15 @@ impl Learner {
             core.restore(&s);
             tracing::info!(checkpoint = %dir.display(), updates = s.updates, "resumed");
         }
-        let links = rt.block_on(Links::open(&cfg))?;
+        let names: Vec<String> = cfg.teams.iter().map(|t| t.name.clone()).collect();
+        let links = rt.block_on(Links::open(&cfg.session, &cfg.run, &names))?;
         let metrics_path = cfg.run_dir.join("metrics.jsonl");
         let episodes_seen = MetricsLog::episodes_logged(&metrics_path)
             .with_context(|| format!("reading {}", metrics_path.display()))?;
         let metrics = MetricsLog::open(&metrics_path)?;
         let now = Instant::now();
         Ok(Self {
+            intake: Intake::new(&cfg.run),
             cfg,
             rt,
             links,
@@ -262,7 +203,7 @@ impl Learner {
     /// metrics hold the run's last episodes too.
     fn log_last_reports(&mut self, stop: &AtomicBool) -> Result<()> {
         let deadline = Instant::now() + REPORT_WAIT;
-        let pace = self.cfg.teams[crate::core::PACE_TEAM].name.clone();
+        let pace = self.cfg.teams[atoc_proto::PACE_TEAM].name.clone();
         while Instant::now() < deadline && !stop.load(Ordering::Relaxed) {
             let logged = self.episodes_seen.get(&pace).copied().unwrap_or(0);
             if logged >= self.core.counters().episodes {
@@ -298,13 +239,15 @@ impl Learner {
         let status = self.links.actor_status.drain(SMALL_QUEUE);
         let idle = exp.is_empty() && dq.is_empty() && status.is_empty();
         for m in exp {
-            if let Err(r) = self.core.ingest_experience(&m.key, &m.msg) {
-                log_refusal("experience", &r, self.core.rejected(r.reason()));
+            if let Err(r) = self.intake.experience(&mut self.core, &m.key, &m.msg) {
+                let count = self.intake.rejected(&self.core, r.reason());
+                log_refusal("experience", &r, count);
             }
         }
         for m in dq {
-            if let Err(r) = self.core.ingest_delta_q(&m.key, m.msg) {
-                log_refusal("ΔQ", &r, self.core.rejected(r.reason()));
+            if let Err(r) = self.intake.delta_q(&mut self.core, &m.key, m.msg) {
+                let count = self.intake.rejected(&self.core, r.reason());
+                log_refusal("ΔQ", &r, count);
             }
         }
         for m in status {
@@ -399,7 +342,9 @@ impl Learner {
     }
 
     fn publish_weights(&mut self) -> Result<()> {
-        for (ti, w) in self.core.weights().iter().enumerate() {
+        let published = self.core.publish();
+        let weights = wire::weights(self.core.method(), self.core.teams(), published);
+        for (ti, w) in weights.iter().enumerate() {
             let latest = Some(&self.links.weights_latest[ti]);
             let pubr = &self.links.weights_pub[ti];
             if atoc_proto::put_unless_stopped(pubr, latest, w, &self.stop)?.is_none() {
@@ -423,7 +368,7 @@ impl Learner {
         {
             *rejected.entry(k).or_default() += v;
         }
-        let mut st = self.core.status(rejected);
+        let mut st = self.intake.status(&self.core, rejected);
         let (iv, secs) = (self.core.interval(), self.timing.secs());
         st.updates_per_s = iv.updates as f64 / secs;
         st.steps_per_s = iv.env_steps as f64 / secs;
@@ -508,10 +453,10 @@ impl Drop for Learner {
     }
 }
 
-/// Logs the 1st, 2nd, 4th, 8th... refusal of each reason (as the transport does for what fails to
-/// decode): a flood of refused messages is counted in the status but cannot flood the log.
-fn log_refusal(what: &str, r: &crate::ingest::Reject, count: u64) {
-    if count.is_power_of_two() {
+/// Logs a refusal when [`atoc_proto::worth_logging`] says so (the transport's rule for what fails
+/// to decode): a flood of refused messages is counted in the status but cannot flood the log.
+fn log_refusal(what: &str, r: &Reject, count: u64) {
+    if atoc_proto::worth_logging(count) {
         tracing::warn!(reason = r.reason(), count, "rejected {what}: {r}");
     }
 }

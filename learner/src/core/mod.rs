@@ -106,7 +106,11 @@ impl LearnerCore {
             .iter()
             .map(|t| Replay::new(t.n_agents, settings.replay_capacity))
             .collect();
-        assert!(pace < teams.len(), "pace team {pace} of {} teams", teams.len());
+        assert!(
+            pace < teams.len(),
+            "pace team {pace} of {} teams",
+            teams.len()
+        );
         Self {
             method,
             pace,
