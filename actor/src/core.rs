@@ -1,73 +1,127 @@
 //! The actor without its transport: the rollout, the experience adder (steps → chunked
-//! batches with sequence numbers), the weights client and the limiter view. The service
-//! (service.rs) only moves what this produces and receives to and from Zenoh.
+//! batches with sequence numbers), the weights client and the limiter view. It takes and gives
+//! domain values only; the service (service.rs) converts them through its adapter (wire.rs,
+//! view.rs) and moves them to and from Zenoh.
 
 use std::collections::{BTreeMap, VecDeque};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::Result;
 
-use atoc_model::{Method, TeamNets, team_seed};
-use atoc_proto::{
-    ActorStatus, DeltaQBatch, EpisodeReport, ExperienceBatch, F32Array, LearnerStatus, Step,
-    ViewFrame, Weights,
-};
+use atoc_model::{Method, ModelConfig, NamedTensor, TeamNets, team_seed};
+use atoc_world::{ScenarioConfig, TeamSpec};
 
-use crate::pace::Pace;
+use crate::pace::{LearnerView, Pace};
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamEnvStep, TeamPolicy};
-use crate::service::{ActorConfig, ActorSummary};
-use crate::view::{FrameId, frame};
+use crate::settings::ActorSettings;
+use crate::view::FrameId;
 
-/// The team whose stream paces this actor: its batches are the ones the learner's limiter
-/// counts (every team sees every env step; the first in the world's order is in every scenario).
-pub const PACE_TEAM: usize = 0;
+/// What the core is built from (the service's config without the run name and session).
+#[derive(Debug, Clone)]
+pub struct CoreConfig {
+    pub id: String,
+    pub method: Method,
+    pub scenario: ScenarioConfig,
+    /// One per team, in the world's team order.
+    pub models: Vec<ModelConfig>,
+    pub settings: ActorSettings,
+    pub seed: u64,
+    /// A learner status older than this counts as "learner gone": the actor pauses.
+    pub learner_timeout: Duration,
+}
+
+/// What an actor did, for its exit line.
+#[derive(Debug, Clone, Default)]
+pub struct ActorSummary {
+    pub env_steps: u64,
+    pub episodes: u64,
+    pub batches: u64,
+}
+
 /// Episode returns averaged in the status.
 const RECENT_RETURNS: usize = 10;
 
-/// Largest weight magnitude an actor takes (docs/protocol.md, "Value bounds"). Adam moves a
-/// weight by about the learning rate per update, so trained networks stay orders of magnitude
-/// below this; a set beyond it was not made by training (a hostile or broken publisher) and
-/// would drive the policy to saturated or non-finite actions.
-pub const WEIGHT_BOUND: f32 = 1e6;
-
-/// Refuses weights with a value outside `±WEIGHT_BOUND`, naming the tensor and the value.
-pub fn check_weight_bounds(w: &Weights) -> Result<(), String> {
-    for t in &w.tensors {
-        if let Some(v) = t
-            .data
-            .iter()
-            .find(|v| !v.is_finite() || v.abs() > WEIGHT_BOUND)
-        {
-            return Err(format!(
-                "weights v{}: {} holds {v}, outside ±{WEIGHT_BOUND}",
-                w.version, t.name
-            ));
-        }
-    }
-    Ok(())
+/// One env's steps of one team, numbered on the team's stream: what becomes an experience batch.
+#[derive(Debug, Clone)]
+pub struct Chunk {
+    pub env: usize,
+    pub episode: u64,
+    pub seq: u64,
+    /// The weights version the steps were taken with.
+    pub policy_version: u64,
+    pub steps: Vec<TeamEnvStep>,
 }
 
-/// A message for the service to put, on the given team's key.
+/// One finished episode's ΔQ samples of one team: `thoughts` row-major, `thought_dim` wide.
+#[derive(Debug, Clone)]
+pub struct EpisodeDeltaQ {
+    pub episode: u64,
+    pub policy_version: u64,
+    pub thought_dim: usize,
+    pub thoughts: Vec<f32>,
+    pub delta_q: Vec<f32>,
+}
+
+/// What the service is to send, on the given team's stream.
 #[derive(Debug, Clone)]
 pub enum Outgoing {
-    Experience { team: usize, batch: ExperienceBatch },
-    DeltaQ { team: usize, batch: DeltaQBatch },
+    Experience { team: usize, chunk: Chunk },
+    DeltaQ { team: usize, samples: EpisodeDeltaQ },
+}
+
+/// One team's networks as the learner published them.
+#[derive(Debug, Clone)]
+pub struct TeamWeights {
+    pub method: String,
+    pub team: String,
+    pub version: u64,
+    pub tensors: Vec<NamedTensor>,
+}
+
+/// A finished episode as the status reports it, per team.
+#[derive(Debug, Clone)]
+pub struct EpisodeDone {
+    pub team: String,
+    pub env: usize,
+    pub episode: u64,
+    pub policy_version: u64,
+    pub ret: f64,
+    pub comm_rate: f64,
+    pub metrics: BTreeMap<String, f64>,
+}
+
+/// What the actor's status says.
+#[derive(Debug, Clone)]
+pub struct Report {
+    pub env_steps: u64,
+    pub episodes: u64,
+    /// Mean return of the pacing team over the last episodes.
+    pub recent_return: f64,
+    pub metrics: BTreeMap<String, f64>,
+    pub version_in_use: u64,
+    pub waiting: bool,
+    /// The episodes finished since the last report.
+    pub finished: Vec<EpisodeDone>,
+    pub view_frames: u64,
 }
 
 pub struct ActorCore {
     id: String,
     method: Method,
+    /// The team whose stream paces this actor (the wire's `PACE_TEAM`): its batches are the
+    /// ones the learner's limiter counts.
+    pace_team: usize,
     chunk_steps: usize,
     rollout: Rollout,
     team_names: Vec<String>,
     /// Steps waiting to be sent, `[team][env]`.
-    pending: Vec<Vec<Vec<Step>>>,
+    pending: Vec<Vec<Vec<TeamEnvStep>>>,
     episode: Vec<u64>,
     seq: Vec<u64>,
     pace: Pace,
     waiting: bool,
     summary: ActorSummary,
-    finished: Vec<EpisodeReport>,
+    finished: Vec<EpisodeDone>,
     recent_returns: VecDeque<f64>,
     last_metrics: BTreeMap<String, f64>,
     /// Random per process: a watcher tells a restarted actor from a stale frame by it.
@@ -77,7 +131,8 @@ pub struct ActorCore {
 }
 
 impl ActorCore {
-    pub fn new(cfg: &ActorConfig) -> Result<Self> {
+    /// The core of `cfg`; team `pace_team` paces it.
+    pub fn new(cfg: &CoreConfig, pace_team: usize) -> Result<Self> {
         cfg.scenario.validate()?;
         let dev = atoc_model::cpu_device();
         let policies: Vec<TeamPolicy> = cfg
@@ -106,9 +161,15 @@ impl ActorCore {
             .map(|t| t.name.clone())
             .collect();
         let e = rollout.n_envs();
+        anyhow::ensure!(
+            pace_team < team_names.len(),
+            "pace team {pace_team} of {} teams",
+            team_names.len()
+        );
         Ok(Self {
             id: cfg.id.clone(),
             method: cfg.method,
+            pace_team,
             chunk_steps: cfg.settings.chunk_steps,
             pending: team_names.iter().map(|_| vec![Vec::new(); e]).collect(),
             episode: vec![0; e],
@@ -130,12 +191,17 @@ impl ActorCore {
         &self.team_names
     }
 
+    /// The teams' sizes, in the world's order.
+    pub fn teams(&self) -> &[TeamSpec] {
+        self.rollout.world.teams()
+    }
+
     pub fn summary(&self) -> ActorSummary {
         self.summary.clone()
     }
 
     /// Takes a learner status; returns a delivery warning to log, if one is due.
-    pub fn on_learner_status(&mut self, s: LearnerStatus, now: Instant) -> Option<String> {
+    pub fn on_learner_status(&mut self, s: LearnerView, now: Instant) -> Option<String> {
         self.pace
             .on_status(s, now, self.summary.batches, self.waiting)
     }
@@ -148,7 +214,7 @@ impl ActorCore {
 
     /// Installs newer weights of one team; refuses (with a reason) weights that are not for
     /// this actor's method, team or networks.
-    pub fn apply_weights(&mut self, w: Weights) -> Result<(), String> {
+    pub fn apply_weights(&mut self, w: TeamWeights) -> Result<(), String> {
         if w.method != self.method.as_str() {
             return Err(format!(
                 "weights of method {} (this actor runs {})",
@@ -166,17 +232,7 @@ impl ActorCore {
         if w.version == p.version {
             return Ok(());
         }
-        check_weight_bounds(&w)?;
-        let tensors: Vec<atoc_model::NamedTensor> = w
-            .tensors
-            .into_iter()
-            .map(|t| atoc_model::NamedTensor {
-                name: t.name,
-                shape: t.shape.iter().map(|&d| d as usize).collect(),
-                data: t.data,
-            })
-            .collect();
-        p.nets = atoc_model::import_named(p.nets.clone(), &tensors)
+        p.nets = atoc_model::import_named(p.nets.clone(), &w.tensors)
             .map_err(|e| format!("weights v{} do not fit the networks: {e}", w.version))?;
         p.version = w.version;
         Ok(())
@@ -189,14 +245,14 @@ impl ActorCore {
         for s in out.steps {
             let (team, env) = (s.team, s.env);
             let end = s.terminal || s.truncated;
-            self.pending[team][env].push(to_wire(s, &self.rollout, team));
+            self.pending[team][env].push(s);
             if end || self.pending[team][env].len() >= self.chunk_steps {
                 sends.extend(self.flush(team, env, now));
             }
         }
         self.summary.env_steps += self.rollout.n_envs() as u64;
         for f in out.finished {
-            sends.extend(self.finish(f)?);
+            sends.extend(self.finish(f));
         }
         Ok(sends)
     }
@@ -217,29 +273,23 @@ impl ActorCore {
         if steps.is_empty() {
             return None;
         }
-        let spec = &self.rollout.world.teams()[team];
-        let batch = ExperienceBatch {
-            schema: atoc_proto::SCHEMA,
-            actor: self.id.clone(),
-            seq: self.seq[team],
-            env: env as u32,
+        let chunk = Chunk {
+            env,
             episode: self.episode[env],
+            seq: self.seq[team],
             policy_version: self.rollout.policies[team].version,
-            n_agents: spec.n_agents as u32,
-            obs_dim: spec.obs_dim as u32,
-            act_dim: spec.act_dim as u32,
             steps,
         };
-        if team == PACE_TEAM {
-            self.pace.sent(batch.seq, batch.steps.len() as u64, now);
+        if team == self.pace_team {
+            self.pace.sent(chunk.seq, chunk.steps.len() as u64, now);
         }
         self.seq[team] += 1;
         self.summary.batches += 1;
-        Some(Outgoing::Experience { team, batch })
+        Some(Outgoing::Experience { team, chunk })
     }
 
     /// An episode's ΔQ batches to send; its reports go into the next status.
-    fn finish(&mut self, f: FinishedEpisode) -> Result<Vec<Outgoing>> {
+    fn finish(&mut self, f: FinishedEpisode) -> Vec<Outgoing> {
         let mut sends = Vec::new();
         for (team, dq) in f
             .delta_q
@@ -247,23 +297,20 @@ impl ActorCore {
             .enumerate()
             .filter(|(_, dq)| !dq.delta_q.is_empty())
         {
-            let d = self.rollout.policies[team].cfg.thought_dim as u32;
-            let batch = DeltaQBatch {
-                schema: atoc_proto::SCHEMA,
-                actor: self.id.clone(),
+            let samples = EpisodeDeltaQ {
                 episode: self.episode[f.env],
                 policy_version: self.rollout.policies[team].version,
-                thought_dim: d,
-                thoughts: F32Array::matrix(dq.delta_q.len() as u32, d, dq.thoughts.clone())?,
-                delta_q: F32Array::vector(dq.delta_q.clone()),
+                thought_dim: self.rollout.policies[team].cfg.thought_dim,
+                thoughts: dq.thoughts.clone(),
+                delta_q: dq.delta_q.clone(),
             };
-            sends.push(Outgoing::DeltaQ { team, batch });
+            sends.push(Outgoing::DeltaQ { team, samples });
         }
         let metrics: BTreeMap<String, f64> = f.summary.metrics.iter().cloned().collect();
         for (team, name) in self.team_names.iter().enumerate() {
-            self.finished.push(EpisodeReport {
+            self.finished.push(EpisodeDone {
                 team: name.clone(),
-                env: f.env as u32,
+                env: f.env,
                 episode: self.episode[f.env],
                 policy_version: self.rollout.policies[team].version,
                 ret: f.summary.returns[team],
@@ -271,99 +318,43 @@ impl ActorCore {
                 metrics: metrics.clone(),
             });
         }
-        self.recent_returns.push_back(f.summary.returns[PACE_TEAM]);
+        self.recent_returns
+            .push_back(f.summary.returns[self.pace_team]);
         if self.recent_returns.len() > RECENT_RETURNS {
             self.recent_returns.pop_front();
         }
         self.last_metrics = metrics;
         self.episode[f.env] += 1;
         self.summary.episodes += 1;
-        Ok(sends)
+        sends
     }
 
-    /// The live-view frame of `env` now, counted in the status; `None` for an env this actor
-    /// does not have.
-    pub fn view_frame(&mut self, env: usize) -> Option<ViewFrame> {
+    /// What the live view of `env` shows now: the rollout and the frame's identity (the next
+    /// frame, counted in the status); `None` for an env this actor does not have.
+    pub fn view(&mut self, env: usize) -> Option<(&Rollout, FrameId<'_>)> {
         let episode = *self.episode.get(env)?;
+        self.view_frames += 1;
         let id = FrameId {
             actor: &self.id,
             incarnation: self.view_incarnation,
-            seq: self.view_frames,
+            seq: self.view_frames - 1,
             episode,
         };
-        let f = frame(&self.rollout, env, id);
-        self.view_frames += 1;
-        Some(f)
+        Some((&self.rollout, id))
     }
 
-    /// The status to publish; hands over the episode reports gathered since the last one.
-    pub fn status(&mut self) -> ActorStatus {
+    /// What the status says now; hands over the episode reports gathered since the last one.
+    pub fn report(&mut self) -> Report {
         let n = self.recent_returns.len().max(1) as f64;
-        ActorStatus {
-            schema: atoc_proto::SCHEMA,
-            actor: self.id.clone(),
-            steps: self.summary.env_steps,
+        Report {
+            env_steps: self.summary.env_steps,
             episodes: self.summary.episodes,
             recent_return: self.recent_returns.iter().sum::<f64>() / n,
             metrics: self.last_metrics.clone(),
-            version_in_use: self.rollout.policies[PACE_TEAM].version,
+            version_in_use: self.rollout.policies[self.pace_team].version,
             waiting: self.waiting,
             finished: std::mem::take(&mut self.finished),
             view_frames: self.view_frames,
-        }
-    }
-}
-
-fn to_wire(s: TeamEnvStep, rollout: &Rollout, team: usize) -> Step {
-    let spec = &rollout.world.teams()[team];
-    let (n, od, ad) = (
-        spec.n_agents as u32,
-        spec.obs_dim as u32,
-        spec.act_dim as u32,
-    );
-    let arr = |rows: u32, cols: u32, v: Vec<f32>| F32Array {
-        shape: vec![rows, cols],
-        data: v,
-    };
-    Step {
-        obs: arr(n, od, s.obs),
-        actions: arr(n, ad, s.actions),
-        rewards: F32Array::vector(s.rewards),
-        next_obs: arr(n, od, s.next_obs),
-        terminal: s.terminal,
-        truncated: s.truncated,
-        groups: s
-            .groups
-            .iter()
-            .map(|g| atoc_proto::Group {
-                initiator: g.initiator as u32,
-                members: g.members.iter().map(|&m| m as u32).collect(),
-            })
-            .collect(),
-        neighbours: s.neighbours,
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn weights(values: Vec<f32>) -> Weights {
-        let n = values.len() as u32;
-        let t = atoc_proto::NamedTensor {
-            name: "actor.l0.weight".into(),
-            shape: vec![n],
-            data: values,
-        };
-        Weights::new(7, "atoc", "agents", vec![t])
-    }
-
-    #[test]
-    fn weights_beyond_the_bound_are_refused_with_the_tensor_and_value_named() {
-        assert!(check_weight_bounds(&weights(vec![0.5, -WEIGHT_BOUND, WEIGHT_BOUND])).is_ok());
-        for bad in [3.4e38, -2e6, f32::INFINITY, f32::NAN] {
-            let e = check_weight_bounds(&weights(vec![0.1, bad])).unwrap_err();
-            assert!(e.contains("actor.l0.weight") && e.contains("v7"), "{e}");
         }
     }
 }

@@ -73,7 +73,7 @@ pub fn summarise(episodes: &[FinishedEpisode]) -> BTreeMap<String, MetricStats> 
         .collect()
 }
 
-/// A policy that needs no networks: the floors of the paper's tables.
+/// A policy that needs no networks: the floors and the ceiling of the paper's tables.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Baseline {
     /// Uniform actions in [-1, 1]²: what any learning must beat.
@@ -81,6 +81,10 @@ pub enum Baseline {
     /// Zero actions: agents keep their start (on navigation N=50 this alone occupies ~31 % of
     /// the landmarks, so it is the table's real floor for that metric).
     StayStill,
+    /// The hand-written reference of `atoc_world::scripted`, which reads the whole state: what
+    /// the task allows in our physics (greedy landmark assignment; pushing from behind the ball;
+    /// chasing the nearest prey and fleeing the nearest predator).
+    Scripted,
 }
 
 /// The same test games with uniformly random actions.
@@ -110,13 +114,14 @@ pub fn play_baseline(
         .collect();
     let mut done = Vec::with_capacity(episodes);
     while done.len() < episodes {
-        let actions: Vec<Vec<f32>> = sizes
-            .iter()
-            .map(|&n| match baseline {
-                Baseline::Random => (0..n).map(|_| rng.random_range(-1.0..=1.0)).collect(),
-                Baseline::StayStill => vec![0.0; n],
-            })
-            .collect();
+        let actions: Vec<Vec<f32>> = match baseline {
+            Baseline::Scripted => atoc_world::scripted::actions(&world),
+            Baseline::Random => sizes
+                .iter()
+                .map(|&n| (0..n).map(|_| rng.random_range(-1.0..=1.0)).collect())
+                .collect(),
+            Baseline::StayStill => sizes.iter().map(|&n| vec![0.0; n]).collect(),
+        };
         for (env, es) in world.step(&actions)?.envs.into_iter().enumerate() {
             if let Some(summary) = es.finished {
                 let teams = summary.returns.len();

@@ -10,8 +10,9 @@ pub mod rollout;
 pub mod service;
 pub mod settings;
 pub mod view;
+pub mod wire;
 
-pub use crate::core::{ActorCore, Outgoing};
+pub use crate::core::{ActorCore, CoreConfig, Outgoing};
 /// The world crate, so the CLI can build scenarios without depending on it directly.
 pub use atoc_world as world;
 pub use rollout::{Mode, Rollout, TeamPolicy};

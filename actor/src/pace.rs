@@ -10,7 +10,23 @@
 use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
-use atoc_proto::LearnerStatus;
+/// What the actor needs of the learner's status: its step counts and what it has received of
+/// this actor (`None`: nothing yet, or this actor was forgotten).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LearnerView {
+    pub env_steps: u64,
+    /// `u64::MAX` during warm-up: no limit.
+    pub allowed_steps: u64,
+    pub mine: Option<Received>,
+}
+
+/// This actor's batches as the learner counted them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Received {
+    pub batches: u64,
+    /// Highest sequence number of the pacing stream received.
+    pub last_seq: u64,
+}
 
 /// How long a sent batch counts as in flight at most.
 pub const INFLIGHT_TTL: Duration = Duration::from_secs(10);
@@ -33,7 +49,7 @@ struct InFlight {
 pub struct Pace {
     actor: String,
     learner_timeout: Duration,
-    learner: Option<(LearnerStatus, Instant)>,
+    learner: Option<(LearnerView, Instant)>,
     inflight: VecDeque<InFlight>,
     /// This actor's batch count in the learner's status, and when it last changed.
     delivered: u64,
@@ -70,12 +86,12 @@ impl Pace {
     /// none of this actor's batches for a while (`batches_sent` so far, `waiting` now).
     pub fn on_status(
         &mut self,
-        s: LearnerStatus,
+        s: LearnerView,
         now: Instant,
         batches_sent: u64,
         waiting: bool,
     ) -> Option<String> {
-        let got = s.per_actor.get(&self.actor).map_or(0, |c| c.batches);
+        let got = s.mine.map_or(0, |c| c.batches);
         self.learner = Some((s, now));
         if got != self.delivered || batches_sent == 0 {
             self.delivered = got;
@@ -108,7 +124,7 @@ impl Pace {
         if now.duration_since(*seen) > self.learner_timeout {
             return true;
         }
-        let acked = s.per_actor.get(&self.actor).map(|c| c.last_seq);
+        let acked = s.mine.map(|c| c.last_seq);
         self.inflight.retain(|b| {
             acked.is_none_or(|last| b.seq > last) && now.duration_since(b.sent) < INFLIGHT_TTL
         });
@@ -124,42 +140,13 @@ impl Pace {
 
 #[cfg(test)]
 mod tests {
-    use std::collections::BTreeMap;
-
-    use atoc_proto::ActorCounts;
-
     use super::*;
 
-    fn status(env_steps: u64, allowed: u64, last_seq: Option<u64>, batches: u64) -> LearnerStatus {
-        let per_actor = last_seq
-            .map(|s| {
-                BTreeMap::from([(
-                    "a0".to_string(),
-                    ActorCounts {
-                        batches,
-                        steps: env_steps,
-                        last_seq: s,
-                    },
-                )])
-            })
-            .unwrap_or_default();
-        LearnerStatus {
-            schema: atoc_proto::SCHEMA,
-            version: 1,
-            updates: 0,
-            buffer_fill: 0,
-            buffer_capacity: 1,
-            per_actor,
-            updates_per_s: 0.0,
-            steps_per_s: 0.0,
-            rejected: BTreeMap::new(),
-            allowed_steps: allowed,
+    fn status(env_steps: u64, allowed: u64, last_seq: Option<u64>, batches: u64) -> LearnerView {
+        LearnerView {
             env_steps,
-            episodes: 0,
-            warming_up: allowed == u64::MAX,
-            seq_gaps: 0,
-            attention_updates: 0,
-            losses: BTreeMap::new(),
+            allowed_steps: allowed,
+            mine: last_seq.map(|last_seq| Received { batches, last_seq }),
         }
     }
 

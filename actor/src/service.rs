@@ -16,8 +16,10 @@ use atoc_proto::zenoh::pubsub::Publisher;
 use atoc_proto::{LearnerStatus, MessageQueue, SessionOptions, Weights, keys};
 use atoc_world::ScenarioConfig;
 
-use crate::core::{ActorCore, Outgoing};
+pub use crate::core::ActorSummary;
+use crate::core::{ActorCore, CoreConfig, Outgoing};
 use crate::settings::ActorSettings;
+use crate::{view, wire};
 
 #[derive(Debug, Clone)]
 pub struct ActorConfig {
@@ -34,11 +36,19 @@ pub struct ActorConfig {
     pub learner_timeout: Duration,
 }
 
-#[derive(Debug, Clone, Default)]
-pub struct ActorSummary {
-    pub env_steps: u64,
-    pub episodes: u64,
-    pub batches: u64,
+impl ActorConfig {
+    /// What the core needs of it: everything but the run's name and the session.
+    fn core(&self) -> CoreConfig {
+        CoreConfig {
+            id: self.id.clone(),
+            method: self.method,
+            scenario: self.scenario.clone(),
+            models: self.models.clone(),
+            settings: self.settings.clone(),
+            seed: self.seed,
+            learner_timeout: self.learner_timeout,
+        }
+    }
 }
 
 const STATUS_EVERY: Duration = Duration::from_secs(1);
@@ -131,7 +141,7 @@ pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
 
 impl Actor {
     fn new(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<Self> {
-        let core = ActorCore::new(&cfg)?;
+        let core = ActorCore::new(&cfg.core(), atoc_proto::PACE_TEAM)?;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .enable_all()
@@ -168,10 +178,10 @@ impl Actor {
     }
 
     fn apply_weights(&mut self, w: Weights) {
-        if let Err(why) = self.core.apply_weights(w) {
+        let applied = wire::team_weights(w).and_then(|w| self.core.apply_weights(w));
+        if let Err(why) = applied {
             self.refused_weights += 1;
-            // The 1st, 2nd, 4th... only: a flood of bad weights cannot flood the log.
-            if self.refused_weights.is_power_of_two() {
+            if atoc_proto::worth_logging(self.refused_weights) {
                 tracing::warn!(count = self.refused_weights, "ignoring {why}");
             }
         }
@@ -182,7 +192,9 @@ impl Actor {
             self.apply_weights(w.msg);
         }
         if let Some(s) = self.links.learner.drain(64).pop()
-            && let Some(warning) = self.core.on_learner_status(s.msg, Instant::now())
+            && let Some(warning) = self
+                .core
+                .on_learner_status(wire::learner_view(&self.cfg.id, &s.msg), Instant::now())
         {
             tracing::warn!("{warning}");
         }
@@ -208,7 +220,8 @@ impl Actor {
         if !self.rt.block_on(atoc_proto::watched(&self.links.view))? {
             return Ok(());
         }
-        if let Some(frame) = self.core.view_frame(VIEW_ENV) {
+        if let Some((rollout, id)) = self.core.view(VIEW_ENV) {
+            let frame = view::frame(rollout, VIEW_ENV, id);
             self.rt
                 .block_on(atoc_proto::put_message(&self.links.view, &frame))?;
         }
@@ -219,13 +232,15 @@ impl Actor {
         if self.put_abandoned {
             return Ok(()); // stopping over a blocked link: these puts would block as well
         }
-        let stop = &self.stop;
+        let (stop, id) = (&self.stop, &self.cfg.id);
         for m in sends {
             let sent = match m {
-                Outgoing::Experience { team, batch } => {
+                Outgoing::Experience { team, chunk } => {
+                    let batch = wire::experience(id, &self.core.teams()[team], chunk);
                     atoc_proto::put_unless_stopped(&self.links.exp[team], None, &batch, stop)?
                 }
-                Outgoing::DeltaQ { team, batch } => {
+                Outgoing::DeltaQ { team, samples } => {
+                    let batch = wire::delta_q(id, samples)?;
                     atoc_proto::put_unless_stopped(&self.links.dq[team], None, &batch, stop)?
                 }
             };
@@ -241,7 +256,7 @@ impl Actor {
         if self.put_abandoned {
             return Ok(()); // stopping over a blocked link: this put would block as well
         }
-        let st = self.core.status();
+        let st = wire::status(&self.cfg.id, self.core.report());
         if atoc_proto::put_unless_stopped(&self.links.status, None, &st, &self.stop)?.is_none() {
             self.put_abandoned = true;
         }

@@ -1,5 +1,6 @@
 //! The live view of one env: the world's bodies, each agent's attention `p` and the groups in
-//! force, as a [`ViewFrame`] for whoever watches (`atoc watch`). Transport-free, like the core.
+//! force, as a [`ViewFrame`] for whoever watches (`atoc watch`): with wire.rs, the actor's adapter
+//! from the core's values to messages.
 
 use atoc_proto::{F32Array, ViewFrame, ViewTeam};
 use atoc_world::Disc;
@@ -36,10 +37,7 @@ pub fn frame(rollout: &Rollout, env: usize, id: FrameId<'_>) -> ViewFrame {
                 groups: rollout
                     .groups(t, env)
                     .iter()
-                    .map(|g| atoc_proto::Group {
-                        initiator: g.initiator as u32,
-                        members: g.members.iter().map(|&m| m as u32).collect(),
-                    })
+                    .map(|g| atoc_proto::Group::from_indices(g.initiator, &g.members))
                     .collect(),
             }
         })
@@ -53,7 +51,7 @@ pub fn frame(rollout: &Rollout, env: usize, id: FrameId<'_>) -> ViewFrame {
         env: env as u32,
         episode: id.episode,
         step: rollout.step_in_episode(env) as u32,
-        policy_version: rollout.policies[crate::core::PACE_TEAM].version,
+        policy_version: rollout.policies[atoc_proto::PACE_TEAM].version,
         arena: f64::from(scene.arena),
         teams,
         landmarks: discs(&scene.landmarks),
