@@ -143,7 +143,7 @@ done
 ev() { "$atoc" eval --episodes "$games" --eval-seed "$eval_seed" "$@" > /dev/null; }
 echo "== evaluating on $games test games (seed $eval_seed)"
 first="${methods%% *}"
-for p in untrained random still; do
+for p in untrained random still scripted; do
   ev --config "$(src "$first")/config.toml" --policy "$p" --json "$evals/$p.json"
 done
 for m in $methods; do

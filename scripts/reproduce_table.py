@@ -205,6 +205,8 @@ def main():
             if m == "atoc":
                 rows.append(("ATOC w/o comm (same network)", ev("atoc-nocomm")))
         rows += [("untrained", ev("untrained")), ("random", ev("random")), ("stay still", ev("still"))]
+        if ev("scripted"):
+            rows.append(("scripted (ceiling)", ev("scripted")))
         metrics = metric_names(t for _, t in rows)
         lines += ["## Test games", ""] + means_table(rows, metrics) + [""]
         pairs = [("ATOC − ATOC w/o comm", ev("atoc-paired"))]

@@ -307,3 +307,46 @@ fn a_view_frame_shows_every_agent_its_attention_and_the_groups_in_force() {
     f.validate().unwrap();
     assert!(f.teams[0].attention.data.is_empty() && f.teams[0].groups.is_empty());
 }
+
+/// Every collaborator's distance to its initiator at the step its group formed, over the first
+/// formation steps of a few episodes (`comm_period` 4: steps 0, 4, 8 of each episode).
+fn collaborator_distances(s: &ScenarioConfig) -> Vec<f32> {
+    let obs_dim = atoc_world::VecWorld::new(s, 1, 0).unwrap().teams()[0].obs_dim;
+    let policy = TeamPolicy {
+        method: Method::Atoc,
+        ..policy(obs_dim, 4)
+    };
+    let mut r = Rollout::new(s, vec![policy], true, settings(), 9, atoc_model::cpu_device())
+        .unwrap();
+    let mut out = Vec::new();
+    for t in 0..36 {
+        let before: Vec<Vec<_>> = (0..r.n_envs())
+            .map(|e| r.world.env(e).agent_positions(0).to_vec())
+            .collect();
+        r.step(Mode::Train).unwrap();
+        if t % 4 != 0 {
+            continue;
+        }
+        for (e, pos) in before.iter().enumerate() {
+            for g in r.groups(0, e) {
+                let p0 = pos[g.initiator];
+                out.extend(g.members[1..].iter().map(|&m| (pos[m] - p0).norm()));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn initiators_choose_collaborators_only_inside_the_view_radius() {
+    let radius = 0.4;
+    let unlimited = collaborator_distances(&scenario());
+    assert!(
+        unlimited.iter().any(|&d| d > radius),
+        "without a radius some collaborator is farther than {radius} (the test has teeth)"
+    );
+    let limited = collaborator_distances(&scenario().with_view_radius(Some(radius)).unwrap());
+    assert!(!limited.is_empty(), "some collaborator is in sight");
+    let farthest = limited.iter().copied().fold(0.0, f32::max);
+    assert!(farthest <= radius, "a collaborator {farthest} away, radius {radius}");
+}

@@ -199,6 +199,12 @@ pub struct ConfigArgs {
     /// Number of agents (navigation: also the number of landmarks; predator_prey: predators).
     #[arg(long)]
     pub agents: Option<usize>,
+    /// Sight range (navigation, predator_prey): agents and landmarks farther than this are not
+    /// observed (their slot is zeroed and a 0/1 seen flag per slot is appended: navigation's
+    /// observation grows 32 -> 39, predator_prey's 40 -> 50) and cannot be chosen as
+    /// collaborators. `unlimited` (the default): the k nearest at any distance.
+    #[arg(long, value_name = "R|unlimited", value_parser = parse_view_radius)]
+    pub view_radius: Option<ViewRadius>,
     /// The method every team trains with.
     #[arg(long)]
     pub method: Option<MethodName>,
@@ -240,6 +246,9 @@ impl ConfigArgs {
         if let Some(n) = self.agents {
             c.scenario = c.scenario.with_agents(n);
         }
+        if let Some(ViewRadius(r)) = self.view_radius {
+            c.scenario = c.scenario.with_view_radius(r)?;
+        }
         if let Some(m) = self.method {
             c.method = m.0;
         }
@@ -267,6 +276,16 @@ impl ConfigArgs {
         c.validate()?;
         Ok(c)
     }
+}
+
+/// A `--view-radius` value: a radius, or `None` for unlimited.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewRadius(pub Option<f32>);
+
+fn parse_view_radius(s: &str) -> Result<ViewRadius, String> {
+    atoc_actor::world::view::parse_radius(s)
+        .map(ViewRadius)
+        .map_err(|e| e.to_string())
 }
 
 /// A `--scenario` value: a name from `ScenarioConfig::NAMES` (the TOML `scenario = ...` names),
@@ -365,5 +384,24 @@ mod tests {
             format!("{e:#}").contains("batch_size"),
             "unknown fields are refused: {e:#}"
         );
+    }
+
+    #[test]
+    fn the_view_radius_flag_sets_the_sight_range_and_refuses_what_has_none() {
+        let with = |scenario: &'static str, r: &str| ConfigArgs {
+            scenario: Some(ScenarioName(scenario)),
+            view_radius: Some(parse_view_radius(r).unwrap()),
+            ..Default::default()
+        };
+        let c = with("navigation", "0.5").resolve().unwrap();
+        assert_eq!(c.scenario.view_radius(), Some(Some(0.5)));
+        let c = with("navigation", "unlimited").resolve().unwrap();
+        assert_eq!(c.scenario.view_radius(), Some(None));
+        let e = with("pushball", "0.5").resolve().unwrap_err();
+        assert!(format!("{e:#}").contains("view_radius"), "{e:#}");
+        for bad in ["0", "-1", "far"] {
+            let e = parse_view_radius(bad).unwrap_err();
+            assert!(e.contains(bad) && e.contains("unlimited"), "{e}");
+        }
     }
 }

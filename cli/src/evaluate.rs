@@ -30,8 +30,9 @@ pub struct EvalArgs {
     /// Switch communication off at test time ("ATOC w/o comm").
     #[arg(long)]
     pub no_comm: bool,
-    /// trained (the checkpoint), untrained (fresh networks), random (uniform actions) or still
-    /// (zero actions: the floor of every table).
+    /// trained (the checkpoint), untrained (fresh networks), random (uniform actions), still
+    /// (zero actions: the floor of every table) or scripted (a hand-written reference that reads
+    /// the whole state: the ceiling of what the task allows in our physics).
     #[arg(long, value_enum, default_value_t = PolicyKind::Trained)]
     pub policy: PolicyKind,
     /// Play the same games with communication on and off and print each metric's paired
@@ -82,6 +83,7 @@ pub enum PolicyKind {
     Untrained,
     Random,
     Still,
+    Scripted,
 }
 
 pub fn run(a: EvalArgs) -> Result<()> {
@@ -179,6 +181,9 @@ fn games(
         }
         PolicyKind::Still => {
             play_baseline(&cfg.scenario, Baseline::StayStill, a.episodes, a.eval_seed)
+        }
+        PolicyKind::Scripted => {
+            play_baseline(&cfg.scenario, Baseline::Scripted, a.episodes, a.eval_seed)
         }
         PolicyKind::Trained | PolicyKind::Untrained => {
             let policies = match ckpt.filter(|_| a.policy == PolicyKind::Trained) {
