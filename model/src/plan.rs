@@ -170,7 +170,10 @@ const CACHED_DEVICES: usize = 4;
 impl<T: Clone> DeviceCache<T> {
     fn get_or_build(&self, device: &Device, build: impl FnOnce() -> T) -> T {
         let mut entries = self.entries.lock().unwrap_or_else(|p| p.into_inner());
-        if let Some((_, t)) = entries.iter().find(|(d, _)| d == device) {
+        // burn's `Device ==` ignores autodiff: tensors built on the autodiff device would turn a
+        // plain computation that reads them into an autodiff one (and off the fused kernels).
+        let same = |d: &Device| d == device && d.is_autodiff() == device.is_autodiff();
+        if let Some((_, t)) = entries.iter().find(|(d, _)| same(d)) {
             return t.clone();
         }
         let t = build();
