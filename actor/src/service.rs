@@ -9,46 +9,21 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result};
 use tokio::runtime::Runtime;
 
-use atoc_model::{Method, ModelConfig};
 use atoc_proto::zenoh::Session;
 use atoc_proto::zenoh::liveliness::LivelinessToken;
 use atoc_proto::zenoh::pubsub::Publisher;
 use atoc_proto::{LearnerStatus, MessageQueue, SessionOptions, Weights, keys};
-use atoc_world::ScenarioConfig;
 
 pub use crate::core::ActorSummary;
 use crate::core::{ActorCore, CoreConfig, Outgoing};
-use crate::settings::ActorSettings;
 use crate::{view, wire};
 
+/// Everything one actor process needs: its run, its session, and what its core is built from.
 #[derive(Debug, Clone)]
 pub struct ActorConfig {
     pub run: String,
-    pub id: String,
-    pub method: Method,
-    pub scenario: ScenarioConfig,
-    /// One per team, in the world's team order.
-    pub models: Vec<ModelConfig>,
-    pub settings: ActorSettings,
-    pub seed: u64,
     pub session: SessionOptions,
-    /// A learner status older than this counts as "learner gone": the actor pauses.
-    pub learner_timeout: Duration,
-}
-
-impl ActorConfig {
-    /// What the core needs of it: everything but the run's name and the session.
-    fn core(&self) -> CoreConfig {
-        CoreConfig {
-            id: self.id.clone(),
-            method: self.method,
-            scenario: self.scenario.clone(),
-            models: self.models.clone(),
-            settings: self.settings.clone(),
-            seed: self.seed,
-            learner_timeout: self.learner_timeout,
-        }
-    }
+    pub core: CoreConfig,
 }
 
 const STATUS_EVERY: Duration = Duration::from_secs(1);
@@ -74,7 +49,7 @@ impl Links {
         let session = atoc_proto::open_session(&cfg.session)
             .await
             .with_context(|| cfg.session.open_hint("actor"))?;
-        let (run, id) = (&cfg.run, &cfg.id);
+        let (run, id) = (&cfg.run, &cfg.core.id);
         let mut exp = Vec::new();
         let mut dq = Vec::new();
         for t in teams {
@@ -124,8 +99,8 @@ struct Actor {
 
 /// Runs an actor until `stop` is set.
 pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
-    cfg.settings.validate()?;
-    atoc_proto::validate_name("actor", &cfg.id)?;
+    cfg.core.settings.validate()?;
+    atoc_proto::validate_name("actor", &cfg.core.id)?;
     let mut a = Actor::new(cfg, stop.clone())?;
     a.fetch_initial_weights();
     while !stop.load(Ordering::Relaxed) {
@@ -141,7 +116,7 @@ pub fn run(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<ActorSummary> {
 
 impl Actor {
     fn new(cfg: ActorConfig, stop: Arc<AtomicBool>) -> Result<Self> {
-        let core = ActorCore::new(&cfg.core(), atoc_proto::PACE_TEAM)?;
+        let core = ActorCore::new(&cfg.core, atoc_proto::PACE_TEAM)?;
         let rt = tokio::runtime::Builder::new_multi_thread()
             .worker_threads(1)
             .enable_all()
@@ -192,9 +167,10 @@ impl Actor {
             self.apply_weights(w.msg);
         }
         if let Some(s) = self.links.learner.drain(64).pop()
-            && let Some(warning) = self
-                .core
-                .on_learner_status(wire::learner_view(&self.cfg.id, &s.msg), Instant::now())
+            && let Some(warning) = self.core.on_learner_status(
+                wire::learner_view(&self.cfg.core.id, &s.msg),
+                Instant::now(),
+            )
         {
             tracing::warn!("{warning}");
         }
@@ -232,7 +208,7 @@ impl Actor {
         if self.put_abandoned {
             return Ok(()); // stopping over a blocked link: these puts would block as well
         }
-        let (stop, id) = (&self.stop, &self.cfg.id);
+        let (stop, id) = (&self.stop, &self.cfg.core.id);
         for m in sends {
             let sent = match m {
                 Outgoing::Experience { team, chunk } => {
@@ -256,7 +232,7 @@ impl Actor {
         if self.put_abandoned {
             return Ok(()); // stopping over a blocked link: this put would block as well
         }
-        let st = wire::status(&self.cfg.id, self.core.report());
+        let st = wire::status(&self.cfg.core.id, self.core.report());
         if atoc_proto::put_unless_stopped(&self.links.status, None, &st, &self.stop)?.is_none() {
             self.put_abandoned = true;
         }

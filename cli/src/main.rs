@@ -184,14 +184,16 @@ fn actor(a: ActorArgs) -> Result<()> {
     let seed = a.actor_seed.unwrap_or_else(|| derive_seed(cfg.seed, &a.id));
     let ac = atoc_actor::ActorConfig {
         run: cfg.run.clone(),
-        id: a.id.clone(),
-        method: cfg.method,
-        scenario: cfg.scenario.clone(),
-        models: cfg.teams()?.into_iter().map(|t| t.model).collect(),
-        settings: cfg.actor.clone(),
-        seed,
         session,
-        learner_timeout: Duration::from_secs_f64(a.learner_timeout),
+        core: atoc_actor::CoreConfig {
+            id: a.id.clone(),
+            method: cfg.method,
+            scenario: cfg.scenario.clone(),
+            models: cfg.teams()?.into_iter().map(|t| t.model).collect(),
+            settings: cfg.actor.clone(),
+            seed,
+            learner_timeout: Duration::from_secs_f64(a.learner_timeout),
+        },
     };
     let stop = signals::stop_flag()?;
     let s = atoc_actor::run(ac, stop)?;
