@@ -316,8 +316,15 @@ fn collaborator_distances(s: &ScenarioConfig) -> Vec<f32> {
         method: Method::Atoc,
         ..policy(obs_dim, 4)
     };
-    let mut r = Rollout::new(s, vec![policy], true, settings(), 9, atoc_model::cpu_device())
-        .unwrap();
+    let mut r = Rollout::new(
+        s,
+        vec![policy],
+        true,
+        settings(),
+        9,
+        atoc_model::cpu_device(),
+    )
+    .unwrap();
     let mut out = Vec::new();
     for t in 0..36 {
         let before: Vec<Vec<_>> = (0..r.n_envs())
@@ -348,5 +355,8 @@ fn initiators_choose_collaborators_only_inside_the_view_radius() {
     let limited = collaborator_distances(&scenario().with_view_radius(Some(radius)).unwrap());
     assert!(!limited.is_empty(), "some collaborator is in sight");
     let farthest = limited.iter().copied().fold(0.0, f32::max);
-    assert!(farthest <= radius, "a collaborator {farthest} away, radius {radius}");
+    assert!(
+        farthest <= radius,
+        "a collaborator {farthest} away, radius {radius}"
+    );
 }
