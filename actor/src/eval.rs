@@ -55,20 +55,10 @@ pub fn summarise(episodes: &[FinishedEpisode]) -> BTreeMap<String, MetricStats> 
     }
     cols.into_iter()
         .map(|(k, v)| {
-            let n = v.len() as f64;
-            let mean = v.iter().sum::<f64>() / n;
-            let var = if v.len() > 1 {
-                v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-            } else {
-                0.0
-            };
-            (
-                k,
-                MetricStats {
-                    mean,
-                    std: var.sqrt(),
-                },
-            )
+            let (mean, var) = mean_and_variance(&v);
+            // One game has no spread to report: the table shows 0 rather than a blank.
+            let std = var.unwrap_or(0.0).sqrt();
+            (k, MetricStats { mean, std })
         })
         .collect()
 }
@@ -165,19 +155,21 @@ pub fn paired_differences(
     }
     cols.into_iter()
         .map(|(k, d)| {
-            let n = d.len() as f64;
-            let mean = d.iter().sum::<f64>() / n;
-            let var = if d.len() > 1 {
-                d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)
-            } else {
-                f64::NAN
-            };
-            (
-                k,
-                (mean, t_975(d.len().saturating_sub(1)) * (var / n).sqrt()),
-            )
+            let (mean, var) = mean_and_variance(&d);
+            // One pair gives no interval: NaN says so, where 0 would claim certainty.
+            let var = var.unwrap_or(f64::NAN);
+            let half = t_975(d.len().saturating_sub(1)) * (var / d.len() as f64).sqrt();
+            (k, (mean, half))
         })
         .collect()
+}
+
+/// The mean and the sample variance (`None` below two values, where it is undefined).
+fn mean_and_variance(v: &[f64]) -> (f64, Option<f64>) {
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = (v.len() > 1).then(|| v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0));
+    (mean, var)
 }
 
 /// The 97.5 % quantile of Student's t with `df` degrees of freedom: exact to 30, then the value
