@@ -14,7 +14,6 @@ use atoc_world::{ScenarioConfig, TeamSpec};
 use crate::pace::{LearnerView, Pace};
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamEnvStep, TeamPolicy};
 use crate::settings::ActorSettings;
-use crate::view::FrameId;
 
 /// What the core is built from (the service's config without the run name and session).
 #[derive(Debug, Clone)]
@@ -60,6 +59,15 @@ pub struct EpisodeDeltaQ {
     pub thought_dim: usize,
     pub thoughts: Vec<f32>,
     pub delta_q: Vec<f32>,
+}
+
+/// Identity and position of a live-view frame in its actor's stream.
+pub struct FrameId<'a> {
+    pub actor: &'a str,
+    /// Random per process: a watcher tells a restarted actor from a stale frame by it.
+    pub incarnation: u64,
+    pub seq: u64,
+    pub episode: u64,
 }
 
 /// What the service is to send, on the given team's stream.

@@ -5,15 +5,8 @@
 use atoc_proto::{F32Array, ViewFrame, ViewTeam};
 use atoc_world::Disc;
 
+pub use crate::core::FrameId;
 use crate::rollout::Rollout;
-
-/// Identity and position of a frame in its actor's stream.
-pub struct FrameId<'a> {
-    pub actor: &'a str,
-    pub incarnation: u64,
-    pub seq: u64,
-    pub episode: u64,
-}
 
 /// The frame of `env` as it is now.
 pub fn frame(rollout: &Rollout, env: usize, id: FrameId<'_>) -> ViewFrame {
