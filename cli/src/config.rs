@@ -9,7 +9,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use atoc_actor::ActorSettings;
-use atoc_actor::world::{ScenarioConfig, VecWorld};
+use atoc_actor::world::ScenarioConfig;
 use atoc_learner::{LearnerSettings, TeamSpec};
 use atoc_model::{CriticKind, LoneRule, Method, ModelConfig};
 
@@ -169,10 +169,11 @@ impl RunConfig {
         Ok(())
     }
 
-    /// Team specs and network configs, as the world declares them.
+    /// Team specs and network configs, as the world declares them (no world is built).
     pub fn teams(&self) -> Result<Vec<TeamSpec>> {
-        let w = VecWorld::new(&self.scenario, 1, 0)?;
-        Ok(w.teams()
+        Ok(self
+            .scenario
+            .team_specs()?
             .iter()
             .map(|t| TeamSpec {
                 name: t.name.clone(),

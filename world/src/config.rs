@@ -111,6 +111,18 @@ impl ScenarioConfig {
         self.scenario().episode_len()
     }
 
+    /// The teams a world of this config has, in its order, without building one (what a
+    /// checkpoint's networks are sized by).
+    pub fn team_specs(&self) -> Result<Vec<crate::TeamSpec>, ConfigError> {
+        self.validate()?;
+        Ok(self
+            .scenario()
+            .teams()
+            .iter()
+            .map(crate::TeamSpec::new)
+            .collect())
+    }
+
     /// The view radius where the scenario has one (navigation, predator_prey): `Some(None)` for
     /// unlimited, `Some(Some(r))` for `r`; `None` for pushball, whose agents see within
     /// `obs_radius` instead.

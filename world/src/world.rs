@@ -115,7 +115,7 @@ pub struct World {
 }
 
 impl TeamSpec {
-    fn new(t: &Team) -> Self {
+    pub(crate) fn new(t: &Team) -> Self {
         Self {
             name: t.name.to_string(),
             n_agents: t.n_agents,

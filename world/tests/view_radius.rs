@@ -334,3 +334,22 @@ fn team_obs_dim_matches_the_observation_with_a_radius() {
         assert!(seen > 0, "{cfg:?}: some entity is within 0.4 of some agent");
     }
 }
+
+#[test]
+fn team_specs_without_a_world_are_the_worlds_own() {
+    let configs = [
+        ScenarioConfig::navigation(7, 5),
+        ScenarioConfig::navigation(7, 5)
+            .with_view_radius(Some(0.3))
+            .unwrap(),
+        ScenarioConfig::pushball(9),
+        ScenarioConfig::predator_prey(6, 4),
+        ScenarioConfig::predator_prey(6, 4)
+            .with_view_radius(Some(0.3))
+            .unwrap(),
+    ];
+    for c in configs {
+        let built = VecWorld::new(&c, 1, 0).unwrap().teams().to_vec();
+        assert_eq!(c.team_specs().unwrap(), built, "{}", c.name());
+    }
+}
