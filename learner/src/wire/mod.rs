@@ -2,7 +2,7 @@
 //! decoding (which `proto` did: the message belongs to this run and to a known team, its sizes
 //! and values fit that team, its actor field matches its key), every conversion between messages
 //! and the core's domain values, and the assembly of what the learner publishes (`Weights`,
-//! `LearnerStatus`). The core (core.rs) knows none of it.
+//! `LearnerStatus`). The core (core/) knows none of it.
 
 use std::collections::BTreeMap;
 
