@@ -72,7 +72,14 @@ pub async fn put_message<M: Message>(
     publisher: &Publisher<'_>,
     m: &M,
 ) -> Result<usize, ProtoError> {
-    let bytes = encode_checked(m)?;
+    put_encoded::<M>(publisher, encode_checked(m)?).await
+}
+
+/// Puts the encoded `M` in `bytes`; returns the payload size.
+async fn put_encoded<M: Message>(
+    publisher: &Publisher<'_>,
+    bytes: Vec<u8>,
+) -> Result<usize, ProtoError> {
     let len = bytes.len();
     publisher.put(bytes).await.map_err(|e| {
         ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
@@ -105,12 +112,8 @@ pub async fn put_and_store<M: Message>(
     m: &M,
 ) -> Result<usize, ProtoError> {
     let bytes = encode_checked(m)?;
-    let len = bytes.len();
     *latest.lock().unwrap_or_else(PoisonError::into_inner) = Some(bytes.clone());
-    publisher.put(bytes).await.map_err(|e| {
-        ProtoError::zenoh(format!("put {} on {}", M::NAME, publisher.key_expr()), e)
-    })?;
-    Ok(len)
+    put_encoded::<M>(publisher, bytes).await
 }
 
 /// Waits until at least one subscriber matches `publisher`. Zenoh routes a put only to
