@@ -155,6 +155,37 @@ impl ScenarioConfig {
         Ok(s)
     }
 
+    /// Whether `other` plays the same games as this config: for one seed the same spawns,
+    /// dynamics, rewards and metrics, whatever each side's agents observe (`view_radius`, the
+    /// observed counts, pushball's `obs_radius`). Two policies that see differently, e.g. DDPG at
+    /// full view and at a restricted one, are compared on the same test games only when it holds.
+    pub fn same_games(&self, other: &Self) -> bool {
+        self.without_observation() == other.without_observation()
+    }
+
+    /// This config with every observation-only field at its default (none of them is read by
+    /// the spawn, the physics or the rewards).
+    fn without_observation(&self) -> Self {
+        let mut s = self.clone();
+        match &mut s {
+            Self::Navigation(c) => {
+                let d = NavigationConfig::default();
+                (c.obs_agents, c.obs_landmarks, c.view_radius) =
+                    (d.obs_agents, d.obs_landmarks, d.view_radius);
+            }
+            Self::Pushball(c) => {
+                let d = PushballConfig::default();
+                (c.obs_agents, c.obs_radius) = (d.obs_agents, d.obs_radius);
+            }
+            Self::PredatorPrey(c) => {
+                let d = PredatorPreyConfig::default();
+                (c.obs_predators, c.obs_prey, c.obs_landmarks, c.view_radius) =
+                    (d.obs_predators, d.obs_prey, d.obs_landmarks, d.view_radius);
+            }
+        }
+        s
+    }
+
     /// This scenario with `n` agents: navigation also gets `n` landmarks (the paper's transfer
     /// test), predator_prey `n` predators (the prey stay).
     pub fn with_agents(&self, n: usize) -> Self {

@@ -353,3 +353,65 @@ fn team_specs_without_a_world_are_the_worlds_own() {
         assert_eq!(c.team_specs().unwrap(), built, "{}", c.name());
     }
 }
+
+/// Observation-only fields change what agents see, never the game: same seed and actions give
+/// the same states, rewards and metrics at any radius or observed count, and `same_games` says
+/// so; a field the game reads (counts, arena, penalties) makes other games.
+#[test]
+fn same_games_ignores_what_agents_observe_and_nothing_else() {
+    let full = nav_cfg(12, 12, None);
+    let seen_less = match nav_cfg(12, 12, Some(0.3)) {
+        ScenarioConfig::Navigation(c) => ScenarioConfig::Navigation(NavigationConfig {
+            obs_agents: 2,
+            obs_landmarks: 1,
+            ..c
+        }),
+        _ => unreachable!(),
+    };
+    assert!(full.same_games(&seen_less) && seen_less.same_games(&full));
+    let (mut a, mut b) = (
+        VecWorld::new(&full, 2, 9).unwrap(),
+        VecWorld::new(&seen_less, 2, 9).unwrap(),
+    );
+    assert_ne!(
+        a.obs(0, 0),
+        b.obs(0, 0),
+        "the two configs do observe differently"
+    );
+    wander(&mut a, 30);
+    wander(&mut b, 30);
+    for e in 0..2 {
+        let (wa, wb) = (a.env(e), b.env(e));
+        assert_eq!(wa.agent_positions(0), wb.agent_positions(0));
+        assert_eq!(wa.landmark_positions(), wb.landmark_positions());
+        assert_eq!(wa.rewards(), wb.rewards());
+    }
+
+    let pp = pp_cfg(6, 2, 2, None);
+    assert!(pp.same_games(&pp_cfg(6, 2, 2, Some(0.5))));
+    assert!(!pp.same_games(&pp_cfg(6, 3, 2, Some(0.5))), "prey count");
+    let ball = ScenarioConfig::pushball(8);
+    let narrow = match &ball {
+        ScenarioConfig::Pushball(c) => ScenarioConfig::Pushball(atoc_world::PushballConfig {
+            obs_radius: 0.2,
+            obs_agents: 3,
+            ..c.clone()
+        }),
+        _ => unreachable!(),
+    };
+    assert!(ball.same_games(&narrow));
+    for other in [
+        nav_cfg(13, 12, None),
+        nav_cfg(12, 11, Some(0.3)),
+        match nav_cfg(12, 12, None) {
+            ScenarioConfig::Navigation(c) => ScenarioConfig::Navigation(NavigationConfig {
+                collision_penalty: 2.0,
+                ..c
+            }),
+            _ => unreachable!(),
+        },
+        ball,
+    ] {
+        assert!(!full.same_games(&other), "{other:?}");
+    }
+}
