@@ -1,7 +1,6 @@
 //! `atoc`: train ATOC (and its baselines) with a learner and actors over Zenoh, evaluate, plot.
 
 mod animate;
-mod config;
 mod evaluate;
 mod net;
 mod plot;
@@ -17,7 +16,7 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 
-use config::ConfigArgs;
+use atoc_cli::config::ConfigArgs;
 use net::NetArgs;
 
 #[derive(Parser)]

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use atoc_actor::{ActorSettings, Mode, Rollout};
 
 use crate::animate::{Picture, write_gif};
-use crate::evaluate::{load_policies, resolve_checkpoint, run_config_of};
+use atoc_cli::policies::{load_policies, resolve_checkpoint, run_config_of};
 
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {

@@ -16,7 +16,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use atoc_proto::{ActorStatus, LearnerStatus, MessageQueue, SessionOptions, keys};
 
-use crate::config::ConfigArgs;
+use atoc_cli::config::ConfigArgs;
 use nix::sys::signal::Signal;
 use nix::unistd::Pid;
 
@@ -165,7 +165,7 @@ fn spawn_all(
 /// Shows progress and restarts dead actors until the learner exits; forwards a stop request to
 /// it. Returns its exit code.
 fn monitor(
-    cfg: &crate::config::RunConfig,
+    cfg: &atoc_cli::config::RunConfig,
     endpoint: &str,
     kids: &mut Children,
     policy: &RestartPolicy,
@@ -259,7 +259,7 @@ fn supervise(
     Ok(())
 }
 
-fn progress_bar(cfg: &crate::config::RunConfig, quiet: bool) -> ProgressBar {
+fn progress_bar(cfg: &atoc_cli::config::RunConfig, quiet: bool) -> ProgressBar {
     if quiet {
         return ProgressBar::hidden();
     }
@@ -287,7 +287,7 @@ fn progress_bar(cfg: &crate::config::RunConfig, quiet: bool) -> ProgressBar {
     pb
 }
 
-fn progress_position(cfg: &crate::config::RunConfig, l: &LearnerStatus) -> u64 {
+fn progress_position(cfg: &atoc_cli::config::RunConfig, l: &LearnerStatus) -> u64 {
     if cfg.learner.max_updates > 0 {
         l.updates
     } else {
