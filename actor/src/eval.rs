@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use anyhow::Result;
 use burn::tensor::Device;
 
+use atoc_model::{ChannelUse, CommPlan, Group, tensor2};
 use atoc_world::ScenarioConfig;
 
 use crate::rollout::{FinishedEpisode, Mode, Rollout, TeamPolicy};
@@ -37,6 +38,54 @@ pub fn play(
     }
     done.truncate(episodes);
     Ok(done)
+}
+
+/// [`atoc_model::channel_use`]'s measurements for the first team over the test games of
+/// [`play`] (communication on): the states the games visit and the groups in force there. Steps
+/// that re-form groups are skipped, since only at the others are the groups held before the step
+/// the ones it acts under. Gradients are measured when `dev` (and the policies) are autodiff.
+/// `None` when no agent communicated.
+pub fn channel_use(
+    scenario: &ScenarioConfig,
+    policies: Vec<TeamPolicy>,
+    mut settings: ActorSettings,
+    episodes: usize,
+    seed: u64,
+    dev: Device,
+) -> Result<Option<ChannelUse>> {
+    anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
+    settings.envs = episodes;
+    let period = settings.comm_period;
+    let mut r = Rollout::new(scenario, policies, true, settings, seed, dev.clone())?;
+    let (n, obs_dim) = (r.world.teams()[0].n_agents, r.world.teams()[0].obs_dim);
+    let method = r.policies[0].method;
+    let (mut total, mut done, mut step) = (None::<ChannelUse>, 0, 0u64);
+    while done < episodes {
+        let regroups = method.uses_attention() && r.step_in_episode(0).is_multiple_of(period);
+        if !regroups {
+            let obs: Vec<f32> = (0..episodes)
+                .flat_map(|env| r.world.obs(env, 0).to_vec())
+                .collect();
+            let groups: Vec<Group> = (0..episodes)
+                .flat_map(|env| r.groups(0, env).iter().map(move |g| shifted(g, env * n)))
+                .collect();
+            let segments = (0..episodes).map(|i| i * n..(i + 1) * n).collect();
+            let plan = CommPlan::for_method(method, &groups, segments, episodes * n);
+            let obs = tensor2(&obs, episodes * n, obs_dim, &dev);
+            let actor = &r.policies[0].nets.actor;
+            if let Some(u) = atoc_model::channel_use(actor, obs, &plan, seed + step) {
+                total = Some(total.map_or(u, |t| t.merge(u)));
+            }
+        }
+        done += r.step(Mode::Eval)?.finished.len();
+        step += 1;
+    }
+    Ok(total)
+}
+
+/// `g` with every member moved by `offset` rows (one env's group in a stack of envs).
+fn shifted(g: &Group, offset: usize) -> Group {
+    Group::from_members(g.members.iter().map(|m| m + offset).collect())
 }
 
 /// Per metric (the world's metrics plus `return` and `comm_rate` of the first team), mean ± std.

@@ -10,9 +10,9 @@ use anyhow::{Context, Result, bail};
 use atoc_actor::TeamPolicy;
 use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_baseline, summarise};
 use atoc_actor::rollout::FinishedEpisode;
-use atoc_model::TeamNets;
 
-use crate::config::{ConfigArgs, RunConfig};
+use atoc_cli::config::{ConfigArgs, RunConfig};
+use atoc_cli::policies::{load_policies, load_team, resolve_checkpoint, run_config_of};
 
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
@@ -45,6 +45,12 @@ pub struct EvalArgs {
     /// prey in B's prey's place.
     #[arg(long)]
     pub against: Option<PathBuf>,
+    /// Also measure how much the trained policy uses what the channel brings, on the states
+    /// of these games: how far its actions move when a group's message is swapped for another
+    /// group's or cut, its gradient norms with respect to the message and to its own thought,
+    /// and the messages' spread within groups (docs/results.md, "When communication is needed").
+    #[arg(long)]
+    pub channel_use: bool,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
     pub eval_seed: u64,
@@ -124,8 +130,9 @@ pub fn run(a: EvalArgs) -> Result<()> {
         let b_ckpt = resolve_checkpoint(b)?;
         let b_cfg = eval_config(&a, Some(&b_ckpt))?;
         anyhow::ensure!(
-            b_cfg.scenario == cfg.scenario,
-            "--against {}: its scenario differs from --checkpoint's, the games would not be the same",
+            b_cfg.scenario.same_games(&cfg.scenario),
+            "--against {}: its scenario differs from --checkpoint's in more than what the agents \
+             observe, the games would not be the same",
             b.display()
         );
         Some((
@@ -144,6 +151,15 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
                 .collect(),
         );
+    }
+    if a.channel_use {
+        let dir = ckpt
+            .as_deref()
+            .filter(|_| a.policy == PolicyKind::Trained)
+            .context("--channel-use measures a trained policy: it needs --checkpoint")?;
+        if let Some(u) = measure_channel_use(&a, &cfg, dir)? {
+            json.insert("channel_use".into(), channel_use_json(&u));
+        }
     }
     if let Some(p) = &a.json {
         std::fs::write(p, serde_json::to_string_pretty(&json)?)
@@ -203,6 +219,54 @@ fn games(
     }
 }
 
+/// [`atoc_actor::eval::channel_use`] on the test games, printed; `None` when nobody communicated.
+fn measure_channel_use(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    dir: &Path,
+) -> Result<Option<atoc_model::ChannelUse>> {
+    // Gradients with respect to the policy's inputs need an autodiff device.
+    let dev = atoc_model::cpu_device().autodiff();
+    let policies = team_policies(a, &a.teams, cfg, dir, &dev)?;
+    let settings = cfg.actor.clone();
+    let u = atoc_actor::eval::channel_use(
+        &cfg.scenario,
+        policies,
+        settings,
+        a.episodes,
+        a.eval_seed,
+        dev,
+    )?;
+    let Some(u) = u else {
+        println!("channel use: no agent communicated in these games");
+        return Ok(None);
+    };
+    let shown = |g: Option<f64>| g.map_or("-".to_string(), |g| format!("{g:.4}"));
+    println!(
+        "channel use over {} communicating agent-steps (first team):",
+        u.rows
+    );
+    println!("  |a - a(swapped message)|   {:>10.4}", u.swap);
+    println!("  |a - a(no message)|        {:>10.4}", u.cut);
+    println!("  |da/dh~| (the message)     {:>10}", shown(u.grad_h_tilde));
+    println!("  |da/dh|  (own thought)     {:>10}", shown(u.grad_h));
+    println!("  spread of h~ in a group    {:>10.4}", u.spread_h_tilde);
+    println!("  spread of h in a group     {:>10.4}", u.spread_h);
+    Ok(Some(u))
+}
+
+fn channel_use_json(u: &atoc_model::ChannelUse) -> serde_json::Value {
+    serde_json::json!({
+        "rows": u.rows,
+        "swap": u.swap,
+        "cut": u.cut,
+        "grad_h_tilde": u.grad_h_tilde,
+        "grad_h": u.grad_h,
+        "spread_h_tilde": u.spread_h_tilde,
+        "spread_h": u.spread_h,
+    })
+}
+
 fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64)>) {
     println!("paired difference over the same games (this − {label}), mean ± 95 % CI half-width");
     println!("{:<22} {:>12} {:>10}", "metric", "difference", "± ci95");
@@ -214,60 +278,6 @@ fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64
         };
         println!("{k:<22} {m:>12.4} {h:>10.4}  {verdict}");
     }
-}
-
-/// A run directory means its newest checkpoint.
-pub fn resolve_checkpoint(p: &Path) -> Result<PathBuf> {
-    if p.join("state.json").is_file() {
-        return Ok(p.to_path_buf());
-    }
-    atoc_learner::checkpoint::latest(&p.join("checkpoints")).with_context(|| {
-        format!(
-            "{} is neither a checkpoint nor a run directory with checkpoints",
-            p.display()
-        )
-    })
-}
-
-pub fn run_config_of(dir: &Path) -> Result<RunConfig> {
-    let state = atoc_learner::checkpoint::read_state(dir)?;
-    serde_json::from_value(state.config)
-        .with_context(|| format!("the run config stored in {} is invalid", dir.display()))
-}
-
-/// Every team's networks from checkpoint `dir` (fresh seeded ones without a checkpoint).
-pub fn load_policies(
-    cfg: &RunConfig,
-    ckpt: Option<&Path>,
-    dev: &burn::tensor::Device,
-) -> Result<Vec<TeamPolicy>> {
-    (0..cfg.teams()?.len())
-        .map(|i| load_team(cfg, i, ckpt, dev))
-        .collect()
-}
-
-/// Team `index` of `cfg`: its networks, sizes and method, from `ckpt` or freshly seeded.
-fn load_team(
-    cfg: &RunConfig,
-    index: usize,
-    ckpt: Option<&Path>,
-    dev: &burn::tensor::Device,
-) -> Result<TeamPolicy> {
-    let t = cfg.teams()?.swap_remove(index);
-    let mut nets = TeamNets::new(&t.model, atoc_model::team_seed(cfg.seed, index), dev);
-    if let Some(dir) = ckpt {
-        let file = dir.join(format!("{}.safetensors", t.name));
-        let tensors = atoc_model::load_safetensors(&file)
-            .with_context(|| format!("loading {}", file.display()))?;
-        nets = atoc_model::import_named(nets, &tensors)
-            .with_context(|| format!("weights in {}", file.display()))?;
-    }
-    Ok(TeamPolicy {
-        nets,
-        cfg: t.model,
-        method: cfg.method,
-        version: 0,
-    })
 }
 
 /// Each team from its `--team` checkpoint (in `sources`), the others from `dir`; a `--team` whose
@@ -467,6 +477,7 @@ mod tests {
             policy: PolicyKind::Trained,
             paired: true,
             against: None,
+            channel_use: false,
             eval_seed: 5,
             json: Some(json.to_path_buf()),
             config: ConfigArgs::default(),
@@ -533,6 +544,50 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// `--against` pairs runs that observe differently (full view against a view radius) on the
+    /// same games, and refuses a run whose games differ (another agent count), naming it.
+    #[test]
+    fn against_pairs_runs_that_see_differently_but_not_other_games() {
+        let tmp = tempfile::tempdir().unwrap();
+        let nav = |n: usize, r: Option<f32>| RunConfig {
+            scenario: ScenarioConfig::Navigation(atoc_actor::world::NavigationConfig {
+                n_agents: n,
+                n_landmarks: n,
+                episode_len: 6,
+                view_radius: r,
+                ..Default::default()
+            }),
+            ..config(Method::Ddpg, 4)
+        };
+        let (full, near, more) = (
+            tmp.path().join("full"),
+            tmp.path().join("near"),
+            tmp.path().join("more"),
+        );
+        write_run(&full, &nav(3, None));
+        write_run(&near, &nav(3, Some(0.3)));
+        write_run(&more, &nav(4, None));
+        let json = tmp.path().join("t.json");
+        let against = |other: &Path| {
+            let mut a = args(&full, &[], &json);
+            a.paired = false;
+            a.against = Some(other.to_path_buf());
+            run(a)
+        };
+        against(&near).unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert!(
+            t["paired_difference"]["occupied_pct"]["ci95"].is_number(),
+            "{t}"
+        );
+        let e = format!("{:#}", against(&more).unwrap_err());
+        assert!(
+            e.contains(&more.display().to_string()) && e.contains("games would not be the same"),
+            "{e}"
+        );
     }
 
     /// `--checkpoint B --team prey=A --against B`: the swap is on the first side only, so the

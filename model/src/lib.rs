@@ -4,6 +4,7 @@
 
 pub mod channel;
 mod channel_bank;
+pub mod channel_use;
 pub mod config;
 pub mod delta_q;
 mod dense;
@@ -21,6 +22,7 @@ pub mod weights;
 
 pub use burn;
 pub use channel::Channel;
+pub use channel_use::{ChannelUse, channel_use};
 pub use config::{
     ConfigError, CriticKind, LoneRule, MAX_CRITIC_NEIGHBOURS, Method, ModelConfig, UnknownMethod,
 };
