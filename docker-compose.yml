@@ -4,6 +4,8 @@
 #
 #   deploy/make-credentials.sh                 # once: random passwords in deploy/secrets/
 #   docker compose up --build                  # router + learner + 2 actors
+# Without access to an image registry, build every image from package registries first:
+#   deploy/build-images.sh && ATOC_ROUTER_IMAGE=atoc-zenohd:1.10.2 docker compose up --no-build
 #   docker compose up --scale actor=8 -d       # 8 actors
 #   docker compose logs -f learner
 #   docker compose down                        # the run directory stays in the `runs` volume
@@ -12,7 +14,6 @@
 # More machines: the router port 7447 is published on 127.0.0.1 only; ATOC_ROUTER_BIND=0.0.0.0
 # docker compose up publishes it on every interface, then run
 # `atoc actor --mode client --connect tcp/HOST:7447` there (deploy/README.md). Multicast scouting is off everywhere; every endpoint is explicit.
-name: atoc
 
 x-atoc: &atoc
   image: atoc:latest
@@ -31,7 +32,8 @@ x-atoc: &atoc
 
 services:
   router:
-    image: eclipse/zenoh:1.10.2
+    # ATOC_ROUTER_IMAGE=atoc-zenohd:1.10.2: the same router built by deploy/build-images.sh.
+    image: ${ATOC_ROUTER_IMAGE:-eclipse/zenoh:1.10.2}
     init: true
     restart: unless-stopped
     # router.json5 names its files relative to the working directory (deploy/secrets/users.txt).
@@ -46,8 +48,9 @@ services:
         target: /atoc/deploy/secrets/users.txt
     # Published on this host's loopback only: other machines cannot reach the router unless you
     # say so, e.g. ATOC_ROUTER_BIND=0.0.0.0 (every interface) or the address of one interface.
+    # ATOC_ROUTER_PORT moves the host's side (the container always listens on 7447).
     ports:
-      - "${ATOC_ROUTER_BIND:-127.0.0.1}:7447:7447"
+      - "${ATOC_ROUTER_BIND:-127.0.0.1}:${ATOC_ROUTER_PORT:-7447}:7447"
 
   learner:
     <<: *atoc

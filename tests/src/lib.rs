@@ -4,6 +4,7 @@
 //! control) for the tests that run through a router; [`Watch`] serves both.
 
 pub mod browser;
+pub mod compose;
 pub mod site;
 
 pub use nix::sys::signal::Signal;
@@ -339,24 +340,32 @@ impl Watch {
         limit: Duration,
         what: &str,
         logs: &[&Proc],
-        mut cond: impl FnMut(&Watch) -> bool,
+        cond: impl FnMut(&Watch) -> bool,
     ) {
+        if self.wait_for(limit, cond) {
+            return;
+        }
+        let tails: Vec<String> = logs
+            .iter()
+            .map(|p| format!("--- {} ---\n{}", p.name, p.log_tail()))
+            .collect();
+        panic!(
+            "timed out after {limit:?} waiting for: {what}\nlast learner status: {:?}\n{}",
+            self.last_learner,
+            tails.join("\n")
+        );
+    }
+
+    /// Polls until `cond` holds (true) or `limit` passes (false).
+    pub fn wait_for(&mut self, limit: Duration, mut cond: impl FnMut(&Watch) -> bool) -> bool {
         let t = Instant::now();
         loop {
             self.poll();
             if cond(self) {
-                return;
+                return true;
             }
             if t.elapsed() > limit {
-                let tails: Vec<String> = logs
-                    .iter()
-                    .map(|p| format!("--- {} ---\n{}", p.name, p.log_tail()))
-                    .collect();
-                panic!(
-                    "timed out after {limit:?} waiting for: {what}\nlast learner status: {:?}\n{}",
-                    self.last_learner,
-                    tails.join("\n")
-                );
+                return false;
             }
             std::thread::sleep(Duration::from_millis(50));
         }

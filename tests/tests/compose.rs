@@ -288,9 +288,17 @@ fn compose_file_services_are_valid_and_safe() {
         .and_then(|s| s.split('"').next())
         .expect("pinned zenoh version");
     let router = &top["services"]["router"];
+    // The official image unless ATOC_ROUTER_IMAGE names the one deploy/build-images.sh builds.
+    let image = router["image"].as_str().expect("router image");
     assert_eq!(
-        router["image"].as_str(),
-        Some(format!("eclipse/zenoh:{version}").as_str())
+        image,
+        "${ATOC_ROUTER_IMAGE:-eclipse/zenoh:{version}}".replace("{version}", version)
+    );
+    assert_eq!(with_env_defaults(image), format!("eclipse/zenoh:{version}"));
+    let script = read(&r.join("deploy/build-images.sh"));
+    assert!(
+        script.contains(&format!("ZENOH_VERSION={version}")),
+        "deploy/build-images.sh builds zenohd {version}"
     );
     let rcmd = strings(&router["command"]);
     assert_eq!(rcmd[0], "-c", "zenohd takes its config with -c");
@@ -314,7 +322,10 @@ fn compose_file_services_are_valid_and_safe() {
     assert_eq!(listen, serde_json::json!(["tcp/0.0.0.0:7447"]));
     // Published on loopback unless the operator names another address.
     let ports = strings(&router["ports"]);
-    assert_eq!(ports, ["${ATOC_ROUTER_BIND:-127.0.0.1}:7447:7447"]);
+    assert_eq!(
+        ports,
+        ["${ATOC_ROUTER_BIND:-127.0.0.1}:${ATOC_ROUTER_PORT:-7447}:7447"]
+    );
     assert_eq!(with_env_defaults(&ports[0]), "127.0.0.1:7447:7447");
 
     assert_eq!(
