@@ -40,7 +40,7 @@ pub fn play(
     Ok(done)
 }
 
-/// [`atoc_model::channel_use`]'s measurements for the first team over the test games of
+/// [`atoc_model::channel_use()`]'s measurements for the first team over the test games of
 /// [`play`] (communication on): the states the games visit and the groups in force there. Steps
 /// that re-form groups are skipped, since only at the others are the groups held before the step
 /// the ones it acts under. Gradients are measured when `dev` (and the policies) are autodiff.

@@ -75,16 +75,10 @@ pub fn build_images() {
             .current_dir(repo())
             .output()
             .unwrap();
-        assert!(
-            out.status.success(),
-            "deploy/build-images.sh failed:\n{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let stdout = succeeded(out, "deploy/build-images.sh");
         println!(
-            "images built in {:.0} s:\n{}",
-            t.elapsed().as_secs_f64(),
-            String::from_utf8_lossy(&out.stdout)
+            "images built in {:.0} s:\n{stdout}",
+            t.elapsed().as_secs_f64()
         );
     });
 }
@@ -149,14 +143,7 @@ impl Compose {
 
     /// `compose ARGS`, which must succeed; its stdout.
     pub fn run(&self, args: &[&str]) -> String {
-        let out = self.try_run(args);
-        assert!(
-            out.status.success(),
-            "compose {args:?} failed:\n{}{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        String::from_utf8_lossy(&out.stdout).into_owned()
+        succeeded(self.try_run(args), &format!("compose {args:?}"))
     }
 
     /// Router, learner and `actors` actors, detached, from the images already built.
@@ -277,16 +264,24 @@ impl Drop for Compose {
     }
 }
 
-/// `docker ARGS`, which must succeed; its trimmed stdout.
-pub fn docker(args: &[&str]) -> String {
-    let out = Command::new("docker").args(args).output().unwrap();
+/// The stdout of a command that must have succeeded (`what` names it in the panic, which shows
+/// both of its outputs).
+fn succeeded(out: Output, what: &str) -> String {
     assert!(
         out.status.success(),
-        "docker {args:?} failed:\n{}{}",
+        "{what} failed:\n{}{}",
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    String::from_utf8_lossy(&out.stdout).trim().to_string()
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+/// `docker ARGS`, which must succeed; its trimmed stdout.
+pub fn docker(args: &[&str]) -> String {
+    let out = Command::new("docker").args(args).output().unwrap();
+    succeeded(out, &format!("docker {args:?}"))
+        .trim()
+        .to_string()
 }
 
 /// How often Docker has restarted `container`.
@@ -303,9 +298,5 @@ fn script(path: &str, args: &[&Path]) {
         .current_dir(repo())
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{path} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    succeeded(out, path);
 }
