@@ -24,14 +24,12 @@ pub fn play(
     scenario: &ScenarioConfig,
     policies: Vec<TeamPolicy>,
     comm: bool,
-    mut settings: ActorSettings,
+    settings: ActorSettings,
     episodes: usize,
     seed: u64,
     dev: Device,
 ) -> Result<Vec<FinishedEpisode>> {
-    anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
-    settings.envs = episodes;
-    let mut r = Rollout::new(scenario, policies, comm, settings, seed, dev)?;
+    let mut r = test_rollout(scenario, policies, comm, settings, episodes, seed, dev)?;
     let mut done = Vec::with_capacity(episodes);
     while done.len() < episodes {
         done.extend(r.step(Mode::Eval)?.finished);
@@ -48,15 +46,21 @@ pub fn play(
 pub fn channel_use(
     scenario: &ScenarioConfig,
     policies: Vec<TeamPolicy>,
-    mut settings: ActorSettings,
+    settings: ActorSettings,
     episodes: usize,
     seed: u64,
     dev: Device,
 ) -> Result<Option<ChannelUse>> {
-    anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
-    settings.envs = episodes;
     let period = settings.comm_period;
-    let mut r = Rollout::new(scenario, policies, true, settings, seed, dev.clone())?;
+    let mut r = test_rollout(
+        scenario,
+        policies,
+        true,
+        settings,
+        episodes,
+        seed,
+        dev.clone(),
+    )?;
     let (n, obs_dim) = (r.world.teams()[0].n_agents, r.world.teams()[0].obs_dim);
     let method = r.policies[0].method;
     let (mut total, mut done, mut step) = (None::<ChannelUse>, 0, 0u64);
@@ -81,6 +85,21 @@ pub fn channel_use(
         step += 1;
     }
     Ok(total)
+}
+
+/// The rollout of `episodes` test games played side by side, one per env.
+fn test_rollout(
+    scenario: &ScenarioConfig,
+    policies: Vec<TeamPolicy>,
+    comm: bool,
+    mut settings: ActorSettings,
+    episodes: usize,
+    seed: u64,
+    dev: Device,
+) -> Result<Rollout> {
+    anyhow::ensure!(episodes >= 1, "episodes = 0: need at least one test game");
+    settings.envs = episodes;
+    Rollout::new(scenario, policies, comm, settings, seed, dev)
 }
 
 /// `g` with every member moved by `offset` rows (one env's group in a stack of envs).

@@ -109,16 +109,17 @@ pub fn channel_use(
     } else {
         cut
     };
+    let d = h.dims()[1];
     let (grad_h_tilde, grad_h) = match h.is_autodiff() {
         true => {
             let (gt, gh) = input_gradients(actor, h.clone(), h_tilde.clone(), act_dim, seed);
-            let mean = |g: &[f32], d: usize| mean_row_norm(g, d, &rows);
-            let d = h.dims()[1];
-            (Some(mean(&gt, d)), Some(mean(&gh, d)))
+            (
+                Some(mean_row_norm(&gt, d, &rows)),
+                Some(mean_row_norm(&gh, d, &rows)),
+            )
         }
         false => (None, None),
     };
-    let d = h.dims()[1];
     Some(ChannelUse {
         rows: rows.len(),
         swap,
