@@ -26,6 +26,13 @@ use crate::view::{self, flag_dims, max_d2, write_flags};
 /// then holds only agents inside the radius. Unlimited (the default) is the layout above
 /// without flags.
 ///
+/// With `blind_agents = b > 0` (the relay variant) the last `b` agents observe no landmark at
+/// all: their landmark slots stay zero and their landmark flags 0, while the other agents (the
+/// scouts) see as above. The layout then has the flags whatever the radius, so that every agent
+/// can tell an empty slot from a landmark under it. A blind agent can only learn where the
+/// landmarks are from others, which makes it the task in which communication is necessary: the
+/// reward still counts the distance to the nearest landmark.
+///
 /// Reward after each step: `-d` (distance to the nearest landmark, seen or not), minus
 /// `collision_penalty` when the agent touches another agent (`d < r_a + r_b`). Metrics:
 /// `mean_reward`, `collisions`, `occupied_pct` (see the crate docs).
@@ -58,6 +65,10 @@ pub struct NavigationConfig {
     /// nearest at any distance and the layout has no flags.
     #[serde(with = "view::serde_radius")]
     pub view_radius: Option<f32>,
+    /// Agents (the last ones by index) that observe no landmark, whatever their distance: the
+    /// relay variant, in which only the others can tell them where the landmarks are. 0 (the
+    /// default) is the paper's navigation; anything above adds the seen flags.
+    pub blind_agents: usize,
     /// Extra penalty for a step in which the agent touches another agent, 1.0.
     pub collision_penalty: f32,
     /// A landmark is occupied when an agent centre is within this distance, 0.1.
@@ -82,6 +93,7 @@ impl Default for NavigationConfig {
             obs_agents: 3,
             obs_landmarks: 4,
             view_radius: None,
+            blind_agents: 0,
             collision_penalty: 1.0,
             occupy_radius: 0.1,
             episode_len: 50,
@@ -107,6 +119,7 @@ impl NavigationConfig {
         c.count("obs_agents", self.obs_agents, 0, MAX_OBSERVED)?;
         c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
         c.view_radius("view_radius", self.view_radius)?;
+        c.count("blind_agents", self.blind_agents, 0, self.n_agents)?;
         c.non_negative("collision_penalty", self.collision_penalty)?;
         c.non_negative("occupy_radius", self.occupy_radius)?;
         c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
@@ -114,10 +127,21 @@ impl NavigationConfig {
     }
 
     /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and
-    /// landmarks, then (finite `view_radius` only) one seen flag per slot.
+    /// landmarks, then (finite `view_radius` or blind agents only) one seen flag per slot.
     pub fn obs_dim(&self) -> usize {
         let slots = self.obs_agents + self.obs_landmarks;
-        4 + 4 * slots + flag_dims(self.view_radius, slots)
+        4 + 4 * slots + flag_dims(self.flagged(), slots)
+    }
+
+    /// Whether the layout has the seen flags: some agent may have an empty slot that zeros alone
+    /// would not tell from an entity at zero offset.
+    fn flagged(&self) -> bool {
+        self.view_radius.is_some() || self.blind_agents > 0
+    }
+
+    /// The first blind agent's index: agents from here on observe no landmark.
+    fn first_blind(&self) -> usize {
+        self.n_agents - self.blind_agents
     }
 }
 
@@ -145,8 +169,10 @@ impl Scenario for NavigationConfig {
         self.arena
     }
 
-    /// As many landmarks as agents: the paper's transfer test.
+    /// As many landmarks as agents: the paper's transfer test. Blind agents keep their share
+    /// of the team (rounded down).
     fn set_agents(&mut self, n: usize) {
+        self.blind_agents = self.blind_agents * n / self.n_agents.max(1);
         self.n_agents = n;
         self.n_landmarks = n;
     }
@@ -186,7 +212,7 @@ impl Scenario for NavigationConfig {
 
     fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
         let (d, k) = (self.obs_dim(), self.obs_agents);
-        let (seen_d2, radius) = (max_d2(self.view_radius), self.view_radius);
+        let (seen_d2, flagged) = (max_d2(self.view_radius), self.flagged());
         // Flags (finite radius only) follow the agent and landmark blocks.
         let flags = 4 + 4 * (k + self.obs_landmarks);
         let l0 = state.landmarks().start;
@@ -205,18 +231,21 @@ impl Scenario for NavigationConfig {
             for (slot, &(_, j)) in found.iter().enumerate() {
                 write_rel(row, 4 + 4 * slot, pi, vi, pos[j as usize], vel[j as usize]);
             }
-            write_flags(row, radius, flags, found.len());
+            write_flags(row, flagged, flags, found.len());
             out.fields[0].set(i, found);
             // Searched at any distance: the reward's nearest landmark need not be seen.
             landmark_grid.knn(pi, f32::INFINITY, u32::MAX, knn_lm);
             let lms = knn_lm.as_slice();
             let at = 4 + 4 * k;
-            let n_seen = lms
-                .iter()
-                .take(self.obs_landmarks)
-                .take_while(|e| radius.is_none() || e.0 <= seen_d2)
-                .count();
-            write_flags(row, radius, flags + k, n_seen);
+            let n_seen = if i >= self.first_blind() {
+                0
+            } else {
+                lms.iter()
+                    .take(self.obs_landmarks)
+                    .take_while(|e| e.0 <= seen_d2)
+                    .count()
+            };
+            write_flags(row, flagged, flags + k, n_seen);
             for (slot, &(_, j)) in lms.iter().take(n_seen).enumerate() {
                 write_rel(
                     row,

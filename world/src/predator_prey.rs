@@ -148,7 +148,7 @@ impl PredatorPreyConfig {
         4 + 4 * self.obs_predators
             + 4 * self.obs_prey
             + 2 * self.obs_landmarks
-            + flag_dims(self.view_radius, slots)
+            + flag_dims(self.view_radius.is_some(), slots)
     }
 }
 
@@ -283,7 +283,7 @@ impl PredatorPreyConfig {
         let (pi, vi) = (pos[i], vel[i]);
         let row = &mut out.obs[team][local * d..(local + 1) * d];
         write_own(row, pi, vi);
-        let (seen_d2, radius) = (max_d2(self.view_radius), self.view_radius);
+        let (seen_d2, flagged) = (max_d2(self.view_radius), self.view_radius.is_some());
         // Flags (finite radius only) follow the predator, prey and landmark blocks.
         let mut flags = 4 + 4 * self.obs_predators + 4 * self.obs_prey + 2 * self.obs_landmarks;
         let mut at = 4;
@@ -298,7 +298,7 @@ impl PredatorPreyConfig {
             knn.reset(k);
             state.grid(other).knn(pi, seen_d2, exclude, knn);
             let found = knn.as_slice();
-            write_flags(row, radius, flags, found.len());
+            write_flags(row, flagged, flags, found.len());
             flags += k;
             for (slot, &(_, j)) in found.iter().enumerate() {
                 let j = base + j as usize;
@@ -311,7 +311,7 @@ impl PredatorPreyConfig {
         }
         knn.reset(self.obs_landmarks);
         state.landmark_grid().knn(pi, seen_d2, u32::MAX, knn);
-        write_flags(row, radius, flags, knn.as_slice().len());
+        write_flags(row, flagged, flags, knn.as_slice().len());
         let l0 = state.landmarks().start;
         for (slot, &(_, j)) in knn.as_slice().iter().enumerate() {
             let rel: V2 = pos[l0 + j as usize] - pi;

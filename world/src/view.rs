@@ -24,16 +24,17 @@ pub(crate) fn max_d2(view_radius: Option<f32>) -> f32 {
     view_radius.map_or(f32::INFINITY, |r| r * r)
 }
 
-/// Flag slots in an observation: `slots` with a finite radius, none without one.
-pub(crate) fn flag_dims(view_radius: Option<f32>, slots: usize) -> usize {
-    if view_radius.is_some() { slots } else { 0 }
+/// Flag slots in an observation: `slots` for a flagged layout (a finite radius, or navigation's
+/// blind agents), none otherwise.
+pub(crate) fn flag_dims(flagged: bool, slots: usize) -> usize {
+    if flagged { slots } else { 0 }
 }
 
 /// Writes 1 into the first `seen` of a block's flags at `row[at..]` (the rest are already zero);
-/// nothing for an unlimited view, whose layout has no flags.
+/// nothing for a layout without flags (an unlimited view).
 #[inline]
-pub(crate) fn write_flags(row: &mut [f32], view_radius: Option<f32>, at: usize, seen: usize) {
-    if view_radius.is_some() {
+pub(crate) fn write_flags(row: &mut [f32], flagged: bool, at: usize, seen: usize) {
+    if flagged {
         row[at..at + seen].fill(1.0);
     }
 }
