@@ -157,8 +157,9 @@ impl ScenarioConfig {
 
     /// Whether `other` plays the same games as this config: for one seed the same spawns,
     /// dynamics, rewards and metrics, whatever each side's agents observe (`view_radius`, the
-    /// observed counts, navigation's blind agents, pushball's `obs_radius`). Two policies that see differently, e.g. DDPG at
-    /// full view and at a restricted one, are compared on the same test games only when it holds.
+    /// observed counts, navigation's blind agents, pushball's `obs_radius`). Two policies that
+    /// see differently, e.g. DDPG at full view and at a restricted one, are compared on the same
+    /// test games only when it holds.
     pub fn same_games(&self, other: &Self) -> bool {
         self.without_observation() == other.without_observation()
     }
