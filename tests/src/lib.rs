@@ -5,6 +5,7 @@
 
 pub mod browser;
 pub mod compose;
+pub mod netns;
 pub mod site;
 
 pub use nix::sys::signal::Signal;

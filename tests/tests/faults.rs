@@ -8,6 +8,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use atoc_proto::{LearnerStatus, SessionOptions};
+use atoc_tests::netns::Netns;
 use atoc_tests::site::{Site, Transport};
 use atoc_tests::{LONG, Proc, Run, Signal, Watch, atoc_bin, free_port, read, runtime, serial};
 
@@ -308,77 +309,6 @@ fn a_router_restarted_mid_run_is_rejoined_by_both_sides_within_30_s() {
         "training advanced again {:?} after the router came back",
         t.elapsed()
     );
-}
-
-/// A network namespace with a veth pair to the host, removed when dropped.
-struct Netns {
-    name: String,
-    host_if: String,
-    pub host_ip: String,
-}
-
-fn ip(args: &[&str]) -> Result<(), String> {
-    let out = Command::new("ip")
-        .args(args)
-        .output()
-        .map_err(|e| format!("running ip: {e}"))?;
-    if out.status.success() {
-        Ok(())
-    } else {
-        Err(format!(
-            "ip {}: {}",
-            args.join(" "),
-            String::from_utf8_lossy(&out.stderr).trim()
-        ))
-    }
-}
-
-impl Netns {
-    fn create() -> Result<Netns, String> {
-        let tag = std::process::id() % 100_000;
-        let ns = Netns {
-            name: format!("atoc-cut-{tag}"),
-            host_if: format!("atch{tag}"),
-            host_ip: format!("10.251.{}.1", tag % 250),
-        };
-        let peer_if = format!("atcn{tag}");
-        let peer_ip = format!("10.251.{}.2/30", tag % 250);
-        ip(&["netns", "add", &ns.name])?;
-        let host_cidr = format!("{}/30", ns.host_ip);
-        let steps: Vec<Vec<&str>> = vec![
-            vec![
-                "link",
-                "add",
-                &ns.host_if,
-                "type",
-                "veth",
-                "peer",
-                "name",
-                &peer_if,
-            ],
-            vec!["link", "set", &peer_if, "netns", &ns.name],
-            vec!["addr", "add", &host_cidr, "dev", &ns.host_if],
-            vec!["link", "set", &ns.host_if, "up"],
-            vec!["-n", &ns.name, "addr", "add", &peer_ip, "dev", &peer_if],
-            vec!["-n", &ns.name, "link", "set", &peer_if, "up"],
-            vec!["-n", &ns.name, "link", "set", "lo", "up"],
-        ];
-        for s in steps {
-            ip(&s)?;
-        }
-        Ok(ns)
-    }
-
-    fn set_link(&self, up: bool) {
-        ip(&["link", "set", &self.host_if, if up { "up" } else { "down" }]).unwrap();
-    }
-}
-
-impl Drop for Netns {
-    fn drop(&mut self) {
-        let _ = ip(&["link", "del", &self.host_if]);
-        let _ = ip(&["netns", "del", &self.name]);
-    }
 }
 
 /// A network namespace and a run whose learner listens on the host side of its veth; `None`
