@@ -1,6 +1,8 @@
 //! Cooperative navigation: agents spread over landmarks without colliding. The observation
 //! layout and the reward are documented on [`NavigationConfig`].
 
+use std::ops::Range;
+
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -271,7 +273,10 @@ impl Scenario for NavigationConfig {
     }
 
     /// `mean_reward` (over agents and steps), `collisions` (contact onsets between agent pairs),
-    /// `occupied_pct` (landmarks with an agent centre within `occupy_radius` at the end, in %).
+    /// `occupied_pct` (landmarks with an agent centre within `occupy_radius` at the end, in %);
+    /// with blind agents also `blind_distance` and `scout_distance`, the mean distance from a
+    /// blind agent and from a scout to its nearest landmark at the end: what the relay buys the
+    /// agents that need it, apart from those that see for themselves.
     fn metrics(&self, state: &State, tally: &Tally) -> Vec<(&'static str, f64)> {
         let r = self.occupy_radius;
         let occupied = state.pos()[state.landmarks()]
@@ -282,13 +287,33 @@ impl Scenario for NavigationConfig {
                 hit
             })
             .count();
-        vec![
+        let mut m = vec![
             ("mean_reward", tally.returns[0] / state.t().max(1) as f64),
             ("collisions", tally.sums[ONSETS]),
             (
                 "occupied_pct",
                 100.0 * occupied as f64 / self.n_landmarks as f64,
             ),
-        ]
+        ];
+        if self.blind_agents > 0 {
+            let (scouts, blind) = (0..self.first_blind(), self.first_blind()..self.n_agents);
+            m.push(("blind_distance", mean_nearest_landmark(state, blind)));
+            m.push(("scout_distance", mean_nearest_landmark(state, scouts)));
+        }
+        m
     }
+}
+
+/// Mean over `agents` of the distance to the nearest landmark (0 for no agents). Once an
+/// episode, so a plain scan.
+fn mean_nearest_landmark(state: &State, agents: Range<usize>) -> f64 {
+    let (pos, n) = (state.pos(), agents.len());
+    let lms = &pos[state.landmarks()];
+    let sum: f64 = agents
+        .map(|i| {
+            let d2 = lms.iter().map(|l| (l - pos[i]).norm_squared());
+            d2.fold(f32::INFINITY, f32::min).sqrt() as f64
+        })
+        .sum();
+    if n == 0 { 0.0 } else { sum / n as f64 }
 }

@@ -112,3 +112,40 @@ fn blind_counts_are_checked_and_scale_with_the_team() {
     };
     assert_eq!((c.n_agents, c.blind_agents), (100, 50));
 }
+
+/// The relay's metrics: each class's distance to its nearest landmark at the episode's end, and
+/// only where some agents are blind.
+#[test]
+fn episode_metrics_split_blind_agents_from_scouts() {
+    let cfg = |blind| {
+        ScenarioConfig::Navigation(NavigationConfig {
+            n_agents: 2,
+            n_landmarks: 2,
+            blind_agents: blind,
+            episode_len: 1,
+            ..NavigationConfig::default()
+        })
+    };
+    let mut w = World::new(&cfg(1), 3, 0).unwrap();
+    w.place(agent(0, 0), [0.0, 0.0], [0.0, 0.0]).unwrap();
+    w.place(agent(0, 1), [0.5, 0.0], [0.0, 0.0]).unwrap();
+    w.place(Entity::Landmark(0), [0.0, 0.1], [0.0, 0.0])
+        .unwrap();
+    w.place(Entity::Landmark(1), [0.5, 0.3], [0.0, 0.0])
+        .unwrap();
+    let done = step_idle(&mut w).finished.expect("a one-step episode ends");
+    let (blind, scout) = (
+        common::metric(&done, "blind_distance"),
+        common::metric(&done, "scout_distance"),
+    );
+    assert!(
+        (scout - 0.1).abs() < 1e-6 && (blind - 0.3).abs() < 1e-6,
+        "{scout} {blind}"
+    );
+    let mut sighted = World::new(&cfg(0), 3, 0).unwrap();
+    let done = step_idle(&mut sighted).finished.unwrap();
+    assert!(
+        done.metrics.iter().all(|(k, _)| !k.contains("distance")),
+        "{done:?}"
+    );
+}
