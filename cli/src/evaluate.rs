@@ -51,6 +51,12 @@ pub struct EvalArgs {
     /// and the messages' spread within groups (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub channel_use: bool,
+    /// The attention's threshold at test (ATOC: an agent initiates a group when p >= T), in
+    /// [0, 1]; the run's own `[actor] threshold` by default. Sweeping it shows what each message
+    /// buys: 0 makes every agent an initiator, 1 only those with p = 1. Applies to --against's
+    /// run too.
+    #[arg(long, value_name = "T")]
+    pub threshold: Option<f32>,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
     pub eval_seed: u64,
@@ -168,7 +174,8 @@ pub fn run(a: EvalArgs) -> Result<()> {
     Ok(())
 }
 
-/// The checkpoint's own run config (or the command line's, without one), with `--agents` applied.
+/// The checkpoint's own run config (or the command line's, without one), with `--agents` and
+/// `--threshold` applied.
 fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
     let mut cfg = match ckpt {
         Some(dir) => run_config_of(dir)?,
@@ -177,6 +184,13 @@ fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
     if let Some(n) = a.config.agents {
         cfg.scenario = cfg.scenario.with_agents(n);
         cfg.scenario.validate()?;
+    }
+    if let Some(t) = a.threshold {
+        anyhow::ensure!(
+            (0.0..=1.0).contains(&t),
+            "--threshold {t} is invalid: must be in [0, 1]"
+        );
+        cfg.actor.threshold = t;
     }
     Ok(cfg)
 }
@@ -478,6 +492,7 @@ mod tests {
             paired: true,
             against: None,
             channel_use: false,
+            threshold: None,
             eval_seed: 5,
             json: Some(json.to_path_buf()),
             config: ConfigArgs::default(),
@@ -620,5 +635,31 @@ mod tests {
             (d - (swapped - own)).abs() < 1e-6,
             "{d} vs {swapped} − {own}"
         );
+    }
+
+    /// `--threshold` replaces the run's own at test: 0 makes every agent initiate, 1 none (an
+    /// untrained attention's p is below 1); outside [0, 1] it is refused, naming the value.
+    #[test]
+    fn threshold_sets_who_initiates_at_test_and_is_checked() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (atoc, json) = (tmp.path().join("atoc"), tmp.path().join("t.json"));
+        write_run(&atoc, &config(Method::Atoc, 4));
+        let comm_rate = |t: f32| {
+            let mut a = args(&atoc, &[], &json);
+            (a.paired, a.threshold) = (false, Some(t));
+            run(a).unwrap();
+            let t: serde_json::Value =
+                serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+            t["comm_rate"]["mean"].as_f64().unwrap()
+        };
+        let (all, none) = (comm_rate(0.0), comm_rate(1.0));
+        assert!(
+            all > 0.5 && none == 0.0,
+            "comm rate {all} at 0, {none} at 1"
+        );
+        let mut a = args(&atoc, &[], &json);
+        a.threshold = Some(1.5);
+        let e = format!("{:#}", run(a).unwrap_err());
+        assert!(e.contains("--threshold 1.5") && e.contains("[0, 1]"), "{e}");
     }
 }
