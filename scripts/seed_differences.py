@@ -38,6 +38,8 @@ def paired(path, metric):
 
 def fmt(m, h):
     digits = 1 if abs(m) >= 0.1 or m == 0 else 3
+    if round(m, digits) == 0:
+        m = 0.0  # no "-0.000" for a tiny negative mean
     if h is None:
         return f"{m:+.{digits}f}"
     return f"{m:+.{digits}f} ± {h:.{digits}f}"

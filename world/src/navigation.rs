@@ -215,7 +215,8 @@ impl Scenario for NavigationConfig {
     fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
         let (d, k) = (self.obs_dim(), self.obs_agents);
         let (seen_d2, flagged) = (max_d2(self.view_radius), self.flagged());
-        // Flags (finite radius only) follow the agent and landmark blocks.
+        let first_blind = self.first_blind();
+        // Flags (finite radius or blind agents only) follow the agent and landmark blocks.
         let flags = 4 + 4 * (k + self.obs_landmarks);
         let l0 = state.landmarks().start;
         let [knn, knn_lm] = &mut out.knn;
@@ -239,7 +240,7 @@ impl Scenario for NavigationConfig {
             landmark_grid.knn(pi, f32::INFINITY, u32::MAX, knn_lm);
             let lms = knn_lm.as_slice();
             let at = 4 + 4 * k;
-            let n_seen = if i >= self.first_blind() {
+            let n_seen = if i >= first_blind {
                 0
             } else {
                 lms.iter()
