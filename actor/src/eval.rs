@@ -88,7 +88,7 @@ pub fn channel_use(
 }
 
 /// The rollout of `episodes` test games played side by side, one per env.
-fn test_rollout(
+pub(crate) fn test_rollout(
     scenario: &ScenarioConfig,
     policies: Vec<TeamPolicy>,
     comm: bool,

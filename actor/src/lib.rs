@@ -3,6 +3,7 @@
 //! learner's weights. Also the deterministic test games behind `atoc eval`.
 
 pub mod core;
+pub mod critic_aim;
 pub mod eval;
 pub mod noise;
 pub mod pace;

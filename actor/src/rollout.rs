@@ -307,22 +307,7 @@ impl Rollout {
             return;
         }
         let k = self.policies[team].cfg.critic_slots();
-        let rows = n * self.n_envs();
-        let nb = (k > 0).then(|| {
-            // Env-local indices to rows of the stacked batch; empty slots to `rows`.
-            let index = (0..self.n_envs())
-                .flat_map(|env| {
-                    self.neighbours[team][env].iter().map(move |&j| {
-                        if j as usize >= n {
-                            rows
-                        } else {
-                            env * n + j as usize
-                        }
-                    })
-                })
-                .collect();
-            atoc_model::Neighbourhood::new(k, rows, index)
-        });
+        let nb = (k > 0).then(|| stacked_neighbourhood(&self.neighbours[team], n, k));
         let dq = atoc_model::delta_q_given(
             &self.policies[team].nets,
             obs,
@@ -414,6 +399,30 @@ impl Rollout {
             delta_q,
         }
     }
+}
+
+/// One team's neighbour slots of every env (`[env][n × k]`, env-local, `n`: empty) as a
+/// neighbourhood over the rows of the stacked `[envs × n]` batch.
+pub(crate) fn stacked_neighbourhood(
+    slots: &[Vec<u32>],
+    n: usize,
+    k: usize,
+) -> atoc_model::Neighbourhood {
+    let rows = n * slots.len();
+    let index = slots
+        .iter()
+        .enumerate()
+        .flat_map(|(env, s)| {
+            s.iter().map(move |&j| {
+                if j as usize >= n {
+                    rows
+                } else {
+                    env * n + j as usize
+                }
+            })
+        })
+        .collect();
+    atoc_model::Neighbourhood::new(k, rows, index)
 }
 
 fn offset(g: &Group, by: usize) -> Group {

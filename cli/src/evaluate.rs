@@ -11,6 +11,7 @@ use atoc_actor::TeamPolicy;
 use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_baseline, summarise};
 use atoc_actor::rollout::FinishedEpisode;
 
+use crate::probes;
 use atoc_cli::config::{ConfigArgs, RunConfig};
 use atoc_cli::policies::{load_policies, load_team, resolve_checkpoint, run_config_of};
 
@@ -51,6 +52,12 @@ pub struct EvalArgs {
     /// and the messages' spread within groups (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub channel_use: bool,
+    /// Also measure where the trained critic points each agent (navigation): the cosine of
+    /// ∂Q_i/∂a_i and of the action with the direction to the agent's nearest landmark, for the
+    /// sighted and the blind agents apart. A blind agent learns to head for a landmark only
+    /// if its critic's gradient points there (docs/results.md, "When communication is needed").
+    #[arg(long)]
+    pub critic_aim: bool,
     /// The attention's threshold at test (ATOC: an agent initiates a group when p >= T), in
     /// [0, 1]; the run's own `[actor] threshold` by default. Sweeping it shows what each message
     /// buys: 0 makes every agent an initiator, 1 only those with p = 1. Applies to --against's
@@ -158,13 +165,24 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 .collect(),
         );
     }
-    if a.channel_use {
+    if a.channel_use || a.critic_aim {
         let dir = ckpt
             .as_deref()
             .filter(|_| a.policy == PolicyKind::Trained)
-            .context("--channel-use measures a trained policy: it needs --checkpoint")?;
-        if let Some(u) = measure_channel_use(&a, &cfg, dir)? {
-            json.insert("channel_use".into(), channel_use_json(&u));
+            .context(
+                "--channel-use and --critic-aim measure a trained policy: they need --checkpoint",
+            )?;
+        // Gradients with respect to inputs need an autodiff device.
+        let dev = atoc_model::cpu_device().autodiff();
+        let policies = || team_policies(&a, &a.teams, &cfg, dir, &dev);
+        if a.channel_use {
+            if let Some(u) = probes::channel_use(&a, &cfg, policies()?, &dev)? {
+                json.insert("channel_use".into(), u);
+            }
+        }
+        if a.critic_aim {
+            let aim = probes::critic_aim(&a, &cfg, policies()?, &dev)?;
+            json.insert("critic_aim".into(), aim);
         }
     }
     if let Some(p) = &a.json {
@@ -231,54 +249,6 @@ fn games(
             )
         }
     }
-}
-
-/// [`atoc_actor::eval::channel_use`] on the test games, printed; `None` when nobody communicated.
-fn measure_channel_use(
-    a: &EvalArgs,
-    cfg: &RunConfig,
-    dir: &Path,
-) -> Result<Option<atoc_model::ChannelUse>> {
-    // Gradients with respect to the policy's inputs need an autodiff device.
-    let dev = atoc_model::cpu_device().autodiff();
-    let policies = team_policies(a, &a.teams, cfg, dir, &dev)?;
-    let settings = cfg.actor.clone();
-    let u = atoc_actor::eval::channel_use(
-        &cfg.scenario,
-        policies,
-        settings,
-        a.episodes,
-        a.eval_seed,
-        dev,
-    )?;
-    let Some(u) = u else {
-        println!("channel use: no agent communicated in these games");
-        return Ok(None);
-    };
-    let shown = |g: Option<f64>| g.map_or("-".to_string(), |g| format!("{g:.4}"));
-    println!(
-        "channel use over {} communicating agent-steps (first team):",
-        u.rows
-    );
-    println!("  |a - a(swapped message)|   {:>10.4}", u.swap);
-    println!("  |a - a(no message)|        {:>10.4}", u.cut);
-    println!("  |da/dh~| (the message)     {:>10}", shown(u.grad_h_tilde));
-    println!("  |da/dh|  (own thought)     {:>10}", shown(u.grad_h));
-    println!("  spread of h~ in a group    {:>10.4}", u.spread_h_tilde);
-    println!("  spread of h in a group     {:>10.4}", u.spread_h);
-    Ok(Some(u))
-}
-
-fn channel_use_json(u: &atoc_model::ChannelUse) -> serde_json::Value {
-    serde_json::json!({
-        "rows": u.rows,
-        "swap": u.swap,
-        "cut": u.cut,
-        "grad_h_tilde": u.grad_h_tilde,
-        "grad_h": u.grad_h,
-        "spread_h_tilde": u.spread_h_tilde,
-        "spread_h": u.spread_h,
-    })
 }
 
 fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64)>) {
@@ -492,6 +462,7 @@ mod tests {
             paired: true,
             against: None,
             channel_use: false,
+            critic_aim: false,
             threshold: None,
             eval_seed: 5,
             json: Some(json.to_path_buf()),

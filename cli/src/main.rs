@@ -4,6 +4,7 @@ mod animate;
 mod evaluate;
 mod net;
 mod plot;
+mod probes;
 mod render;
 mod signals;
 mod supervise;

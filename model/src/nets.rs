@@ -251,6 +251,29 @@ impl Critic {
         let x = linear_relu(&self.l2, x);
         self.l3.forward(x)
     }
+
+    /// `∂Q/∂a` of each row at its own action `act` (`[B, act]`), the observations and the
+    /// neighbours' part held fixed: the direction in which the critic tells each agent's action
+    /// to move, i.e. what the actor step follows. Needs an autodiff device.
+    ///
+    /// # Panics
+    /// Off an autodiff device, or as [`Self::q_with`].
+    pub fn action_gradient(
+        &self,
+        obs: Tensor<2>,
+        act: Tensor<2>,
+        nb: Option<NeighbourInput>,
+    ) -> Tensor<2> {
+        let act = act.detach().require_grad();
+        let nb = nb.map(|nb| NeighbourInput {
+            obs: nb.obs.detach(),
+            act: nb.act.detach(),
+            mask: nb.mask.detach(),
+        });
+        let grads = self.q_with(obs.detach(), act.clone(), nb).sum().backward();
+        act.grad(&grads)
+            .expect("∂Q/∂a needs an autodiff device (cpu_device().autodiff())")
+    }
 }
 
 impl Attention {

@@ -191,3 +191,58 @@ fn attention_bce_matches_the_textbook_formula_and_trains_the_unit() {
     let grads = loss.backward();
     assert!(att.l1.weight.val().grad(&grads).is_some());
 }
+
+/// `Critic::action_gradient` is ∂Q_i/∂a_i at each row's own action, with the neighbours' actions
+/// held where they are even when a neighbour's row is in the same batch (central differences on
+/// one row's own action slot only).
+#[test]
+fn action_gradient_is_each_rows_own_dq_da_with_neighbours_held() {
+    use atoc_model::{CriticKind, Neighbourhood};
+    let cfg = atoc_model::ModelConfig {
+        critic: CriticKind::Neighbours,
+        critic_neighbours: 2,
+        ..small_cfg()
+    };
+    let dev = cpu_device().autodiff();
+    let critic = Critic::new(&cfg, 4, &dev);
+    let plain = critic.valid();
+    let mut r = rng(26);
+    let n = 3;
+    let obs = rand_vec(&mut r, n * cfg.obs_dim);
+    let act = rand_vec(&mut r, n * cfg.act_dim);
+    // Row 0 sees rows 1 and 2, row 1 sees row 0, row 2 sees nobody.
+    let nbh = Neighbourhood::new(2, n, vec![1, 2, 0, n, n, n]);
+    let input = |o: &[f32], a: &[f32], d: &burn::tensor::Device| {
+        let (o, a) = (tensor2(o, n, cfg.obs_dim, d), tensor2(a, n, cfg.act_dim, d));
+        (o.clone(), a.clone(), nbh.input(o, a))
+    };
+    let (o, a, nb) = input(&obs, &act, &dev);
+    let grad = to_vec(critic.action_gradient(o, a, Some(nb)));
+    let plain_dev = cpu_device();
+    // Q of `row` with only its own action slot moved; the neighbour bank keeps `act`.
+    let q_row = |row: usize, own: &[f32]| -> f64 {
+        let (o, _, nb) = input(&obs, &act, &plain_dev);
+        let a = tensor2(own, n, cfg.act_dim, &plain_dev);
+        f64::from(to_vec(plain.q_with(o, a, Some(nb)))[row])
+    };
+    let eps = 1e-2f32;
+    for row in 0..n {
+        for k in 0..cfg.act_dim {
+            let i = row * cfg.act_dim + k;
+            let (mut up, mut down) = (act.clone(), act.clone());
+            up[i] += eps;
+            down[i] -= eps;
+            let fd = (q_row(row, &up) - q_row(row, &down)) / (2.0 * f64::from(eps));
+            let tol = 2e-3 + 2e-2 * fd.abs();
+            assert!(
+                (f64::from(grad[i]) - fd).abs() < tol,
+                "row {row} dim {k}: action_gradient {} vs fd {fd}",
+                grad[i]
+            );
+        }
+    }
+    assert!(
+        grad.iter().any(|v| v.abs() > 1e-6),
+        "a zero gradient: {grad:?}"
+    );
+}

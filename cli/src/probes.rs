@@ -1,0 +1,101 @@
+//! `atoc eval`'s measurements of a trained policy beyond its scores, each printed and returned
+//! as JSON: `--channel-use` (how much the actor uses the channel's message) and `--critic-aim`
+//! (where the critic's gradient points each agent).
+
+use anyhow::Result;
+use burn::tensor::Device;
+
+use atoc_actor::TeamPolicy;
+use atoc_actor::critic_aim::Aim;
+use atoc_cli::config::RunConfig;
+
+use crate::evaluate::EvalArgs;
+
+/// [`atoc_actor::eval::channel_use`] on the test games; `None` when nobody communicated.
+pub fn channel_use(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    policies: Vec<TeamPolicy>,
+    dev: &Device,
+) -> Result<Option<serde_json::Value>> {
+    let u = atoc_actor::eval::channel_use(
+        &cfg.scenario,
+        policies,
+        cfg.actor.clone(),
+        a.episodes,
+        a.eval_seed,
+        dev.clone(),
+    )?;
+    let Some(u) = u else {
+        println!("channel use: no agent communicated in these games");
+        return Ok(None);
+    };
+    let shown = |g: Option<f64>| g.map_or("-".to_string(), |g| format!("{g:.4}"));
+    println!(
+        "channel use over {} communicating agent-steps (first team):",
+        u.rows
+    );
+    println!("  |a - a(swapped message)|   {:>10.4}", u.swap);
+    println!("  |a - a(no message)|        {:>10.4}", u.cut);
+    println!("  |da/dh~| (the message)     {:>10}", shown(u.grad_h_tilde));
+    println!("  |da/dh|  (own thought)     {:>10}", shown(u.grad_h));
+    println!("  spread of h~ in a group    {:>10.4}", u.spread_h_tilde);
+    println!("  spread of h in a group     {:>10.4}", u.spread_h);
+    Ok(Some(serde_json::json!({
+        "rows": u.rows,
+        "swap": u.swap,
+        "cut": u.cut,
+        "grad_h_tilde": u.grad_h_tilde,
+        "grad_h": u.grad_h,
+        "spread_h_tilde": u.spread_h_tilde,
+        "spread_h": u.spread_h,
+    })))
+}
+
+/// [`atoc_actor::critic_aim::critic_aim`] on the test games.
+pub fn critic_aim(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    policies: Vec<TeamPolicy>,
+    dev: &Device,
+) -> Result<serde_json::Value> {
+    let aim = atoc_actor::critic_aim::critic_aim(
+        &cfg.scenario,
+        policies,
+        cfg.actor.clone(),
+        a.episodes,
+        a.eval_seed,
+        dev.clone(),
+    )?;
+    println!(
+        "critic aim (first team; agent-steps farther than {} from a landmark):",
+        atoc_actor::critic_aim::AT_LANDMARK
+    );
+    println!(
+        "  {:<8} {:>8} {:>16} {:>16} {:>12}",
+        "agents", "steps", "cos(dQ/da, to)", "cos(a, to)", "|dQ/da|"
+    );
+    let row = |name: &str, x: &Aim| {
+        println!(
+            "  {name:<8} {:>8} {:>16.4} {:>16.4} {:>12.4}",
+            x.rows, x.grad_cos, x.action_cos, x.grad_norm
+        )
+    };
+    row("sighted", &aim.sighted);
+    if aim.blind.rows > 0 {
+        row("blind", &aim.blind);
+    }
+    let json = |x: &Aim| {
+        serde_json::json!({
+            "rows": x.rows,
+            "grad_cos": x.grad_cos,
+            "action_cos": x.action_cos,
+            "grad_norm": x.grad_norm,
+        })
+    };
+    Ok(serde_json::json!({
+        "at_landmark": atoc_actor::critic_aim::AT_LANDMARK,
+        "sighted": json(&aim.sighted),
+        "blind": json(&aim.blind),
+    }))
+}
