@@ -50,10 +50,12 @@ impl Default for NetSizes {
 }
 
 impl NetSizes {
-    pub fn model(&self, obs_dim: usize, act_dim: usize) -> ModelConfig {
+    /// The networks for a team of the world's `spec` (its observation and action sizes).
+    pub fn model(&self, spec: &atoc_actor::world::TeamSpec) -> ModelConfig {
         ModelConfig {
-            obs_dim,
-            act_dim,
+            obs_dim: spec.obs_dim,
+            act_dim: spec.act_dim,
+            critic_only_dims: spec.critic_only_dims,
             thought_dim: self.thought_dim,
             encoder_hidden: self.encoder_hidden,
             policy_hidden: self.policy_hidden,
@@ -178,7 +180,7 @@ impl RunConfig {
             .map(|t| TeamSpec {
                 name: t.name.clone(),
                 n_agents: t.n_agents,
-                model: self.net.model(t.obs_dim, t.act_dim),
+                model: self.net.model(t),
                 max_group: self.actor.max_collaborators + 1,
             })
             .collect())

@@ -175,6 +175,7 @@ fn core(critic: CriticKind, method: Method) -> LearnerCore {
         lone: LoneRule::Channel,
         critic,
         critic_neighbours: SLOTS as usize,
+        critic_only_dims: 0,
     };
     let settings = LearnerSettings {
         hyper: Hyper::default(),

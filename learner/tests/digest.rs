@@ -35,6 +35,7 @@ fn cfg() -> ModelConfig {
         lone: LoneRule::Channel,
         critic: CriticKind::Local,
         critic_neighbours: 3,
+        critic_only_dims: 0,
     }
 }
 

@@ -25,6 +25,7 @@ fn small_cfg() -> ModelConfig {
         lone: atoc_model::LoneRule::Channel,
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
+        critic_only_dims: 0,
     }
 }
 

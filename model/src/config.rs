@@ -54,6 +54,10 @@ pub struct ModelConfig {
     pub critic: CriticKind,
     /// Neighbour slots of a `neighbours` critic (nearest first; fewer are zero-padded).
     pub critic_neighbours: usize,
+    /// Trailing observation floats only the critic reads (set by the scenario: a privileged
+    /// block for centralised training); the actor's encoder reads the first
+    /// `obs_dim − critic_only_dims`. 0 by default.
+    pub critic_only_dims: usize,
 }
 
 /// Most neighbour slots a critic may have.
@@ -86,6 +90,7 @@ impl ModelConfig {
             lone: LoneRule::default(),
             critic: CriticKind::default(),
             critic_neighbours: 3,
+            critic_only_dims: 0,
         }
     }
 
@@ -128,6 +133,16 @@ impl ModelConfig {
                 value: self.critic_neighbours.to_string(),
                 allowed: format!(
                     "must be in 1..={MAX_CRITIC_NEIGHBOURS} for the neighbours critic"
+                ),
+            });
+        }
+        if self.critic_only_dims >= self.obs_dim {
+            return Err(ConfigError {
+                field: "critic_only_dims",
+                value: self.critic_only_dims.to_string(),
+                allowed: format!(
+                    "must be below obs_dim = {} (the actor must observe something)",
+                    self.obs_dim
                 ),
             });
         }

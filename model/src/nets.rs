@@ -37,6 +37,10 @@ pub struct ActorNet {
     /// What an agent in no group gets as `h̃` (a rule, not a weight: never exported).
     #[module(skip)]
     pub lone: LoneRule,
+    /// The observation's trailing floats the actor never reads (the critic's privileged
+    /// block, `ModelConfig::critic_only_dims`).
+    #[module(skip)]
+    pub critic_only_dims: usize,
 }
 
 /// `Q(o, a)` per agent, or `Q(o, a, o_N, a_N)` with `slots` neighbour slots (0: local).
@@ -82,7 +86,11 @@ impl ActorNet {
         checked(cfg);
         Self {
             encoder: Encoder {
-                l1: init.linear(cfg.obs_dim, cfg.encoder_hidden, device),
+                l1: init.linear(
+                    cfg.obs_dim - cfg.critic_only_dims,
+                    cfg.encoder_hidden,
+                    device,
+                ),
                 l2: init.linear(cfg.encoder_hidden, cfg.thought_dim, device),
             },
             channel: Channel::init(cfg.thought_dim, cfg.lstm_hidden, init, device),
@@ -92,11 +100,21 @@ impl ActorNet {
                 l3: init.linear(cfg.policy_hidden[1], cfg.act_dim, device),
             },
             lone: cfg.lone,
+            critic_only_dims: cfg.critic_only_dims,
         }
     }
 
-    /// `h = μ_I(o)`, `[B, thought]`.
+    /// `h = μ_I(o)`, `[B, thought]`, from what the agent observes: the critic-only tail of
+    /// `obs` (`[B, obs_dim]`) is cut off first, so nothing the agent cannot see reaches the
+    /// actor, its channel or its attention.
     pub fn thoughts(&self, obs: Tensor<2>) -> Tensor<2> {
+        let obs = match self.critic_only_dims {
+            0 => obs,
+            c => {
+                let w = obs.dims()[1];
+                obs.narrow(1, 0, w - c)
+            }
+        };
         linear_relu(&self.encoder.l2, linear_relu(&self.encoder.l1, obs))
     }
 

@@ -21,6 +21,7 @@ fn cfg() -> ModelConfig {
         lone: atoc_model::LoneRule::Identity,
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
+        critic_only_dims: 0,
     }
 }
 

@@ -246,3 +246,50 @@ fn action_gradient_is_each_rows_own_dq_da_with_neighbours_held() {
         "a zero gradient: {grad:?}"
     );
 }
+
+/// The critic-only tail of an observation (a privileged block for centralised training) never
+/// reaches the actor: the same actions whatever it holds, and a zero gradient into it, through
+/// the channel too; the critic reads it.
+#[test]
+fn the_actor_never_reads_the_critic_only_tail_and_the_critic_does() {
+    let cfg = atoc_model::ModelConfig {
+        critic_only_dims: 2,
+        ..small_cfg()
+    };
+    let dev = cpu_device().autodiff();
+    let (actor, critic) = (ActorNet::new(&cfg, 1, &dev), Critic::new(&cfg, 2, &dev));
+    let mut r = rng(27);
+    let obs = rand_vec(&mut r, N * cfg.obs_dim);
+    let mut other = obs.clone();
+    for row in 0..N {
+        other[row * cfg.obs_dim + 3] += 0.5;
+        other[row * cfg.obs_dim + 4] -= 0.7;
+    }
+    let plan = CommPlan::groups(&[Group::from_members(vec![0, 2, 1])], N);
+    let t = |o: &[f32]| tensor2(o, N, cfg.obs_dim, &dev);
+    assert_eq!(
+        to_vec(actor.act(t(&obs), &plan)),
+        to_vec(actor.act(t(&other), &plan))
+    );
+    let o = t(&obs).require_grad();
+    let grads = actor.act(o.clone(), &plan).sum().backward();
+    let g = to_vec(o.grad(&grads).expect("obs gradient"));
+    for row in 0..N {
+        let at = row * cfg.obs_dim;
+        assert_eq!(&g[at + 3..at + 5], &[0.0, 0.0], "row {row}: {g:?}");
+    }
+    assert!(
+        g[..3].iter().any(|&v| v != 0.0),
+        "the observed part matters"
+    );
+    let a = tensor2(&rand_vec(&mut r, N * cfg.act_dim), N, cfg.act_dim, &dev);
+    assert_ne!(
+        to_vec(critic.q(t(&obs), a.clone())),
+        to_vec(critic.q(t(&other), a))
+    );
+    let bad = atoc_model::ModelConfig {
+        critic_only_dims: 5,
+        ..small_cfg()
+    };
+    assert_eq!(bad.validate().unwrap_err().field, "critic_only_dims");
+}

@@ -157,7 +157,7 @@ impl ScenarioConfig {
 
     /// Whether `other` plays the same games as this config: for one seed the same spawns,
     /// dynamics, rewards and metrics, whatever each side's agents observe (`view_radius`, the
-    /// observed counts, navigation's blind agents, pushball's `obs_radius`). Two policies that
+    /// observed counts, navigation's blind agents and privileged critic, pushball's `obs_radius`). Two policies that
     /// see differently, e.g. DDPG at full view and at a restricted one, are compared on the same
     /// test games only when it holds.
     pub fn same_games(&self, other: &Self) -> bool {
@@ -171,8 +171,9 @@ impl ScenarioConfig {
         match &mut s {
             Self::Navigation(c) => {
                 let d = NavigationConfig::default();
-                (c.obs_agents, c.obs_landmarks, c.view_radius, c.blind_agents) =
-                    (d.obs_agents, d.obs_landmarks, d.view_radius, d.blind_agents);
+                (c.obs_agents, c.obs_landmarks, c.view_radius) =
+                    (d.obs_agents, d.obs_landmarks, d.view_radius);
+                (c.blind_agents, c.privileged_critic) = (d.blind_agents, d.privileged_critic);
             }
             Self::Pushball(c) => {
                 let d = PushballConfig::default();

@@ -71,6 +71,13 @@ pub struct NavigationConfig {
     /// relay variant, in which only the others can tell them where the landmarks are. 0 (the
     /// default) is the paper's navigation; anything above adds the seen flags.
     pub blind_agents: usize,
+    /// Centralised training's privileged view: every agent's observation ends with a block only
+    /// the critic reads (the actors never do): the relative positions of its `obs_landmarks`
+    /// nearest landmarks at any distance, whether the agent sees them or not
+    /// (`2·obs_landmarks` floats). With blind agents it lets the critic credit a blind agent's
+    /// move towards a landmark it cannot see, which the channel must then teach the actor to
+    /// make. false (the default) keeps the paper's observation.
+    pub privileged_critic: bool,
     /// Extra penalty for a step in which the agent touches another agent, 1.0.
     pub collision_penalty: f32,
     /// A landmark is occupied when an agent centre is within this distance, 0.1.
@@ -96,6 +103,7 @@ impl Default for NavigationConfig {
             obs_landmarks: 4,
             view_radius: None,
             blind_agents: 0,
+            privileged_critic: false,
             collision_penalty: 1.0,
             occupy_radius: 0.1,
             episode_len: 50,
@@ -129,10 +137,20 @@ impl NavigationConfig {
     }
 
     /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and
-    /// landmarks, then (finite `view_radius` or blind agents only) one seen flag per slot.
+    /// landmarks, then (finite `view_radius` or blind agents only) one seen flag per slot, then
+    /// (`privileged_critic` only) the critic's landmark block.
     pub fn obs_dim(&self) -> usize {
         let slots = self.obs_agents + self.obs_landmarks;
-        4 + 4 * slots + flag_dims(self.flagged(), slots)
+        4 + 4 * slots + flag_dims(self.flagged(), slots) + self.critic_only_dims()
+    }
+
+    /// The trailing floats of an observation that only a critic reads.
+    pub fn critic_only_dims(&self) -> usize {
+        if self.privileged_critic {
+            2 * self.obs_landmarks
+        } else {
+            0
+        }
     }
 
     /// Whether the layout has the seen flags: some agent may have an empty slot that zeros alone
@@ -184,6 +202,7 @@ impl Scenario for NavigationConfig {
             name: "agents",
             n_agents: self.n_agents,
             obs_dim: self.obs_dim(),
+            critic_only_dims: self.critic_only_dims(),
             field_slots: self.obs_agents,
             radius: self.agent_radius,
         }]
@@ -258,6 +277,13 @@ impl Scenario for NavigationConfig {
                     pos[l0 + j as usize],
                     V2::zeros(),
                 );
+            }
+            if self.privileged_critic {
+                let at = d - self.critic_only_dims();
+                for (slot, &(_, j)) in lms.iter().take(self.obs_landmarks).enumerate() {
+                    let rel = pos[l0 + j as usize] - pi;
+                    row[at + 2 * slot..at + 2 * slot + 2].copy_from_slice(&[rel.x, rel.y]);
+                }
             }
             let nearest = lms.first().map_or(0.0, |e| e.0.sqrt());
             let hit = if state.touch_count(i) > 0 {

@@ -195,6 +195,7 @@ impl Scenario for PredatorPreyConfig {
             name,
             n_agents,
             obs_dim: self.obs_dim(),
+            critic_only_dims: 0,
             field_slots,
             radius,
         };

@@ -154,6 +154,7 @@ impl Scenario for PushballConfig {
             name: "agents",
             n_agents: self.n_agents,
             obs_dim: self.obs_dim(),
+            critic_only_dims: 0,
             field_slots: self.obs_agents,
             radius: self.agent_radius,
         }]

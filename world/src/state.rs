@@ -14,6 +14,8 @@ pub(crate) struct Team {
     pub(crate) name: &'static str,
     pub(crate) n_agents: usize,
     pub(crate) obs_dim: usize,
+    /// Trailing observation dims only a critic reads (centralised training), part of `obs_dim`.
+    pub(crate) critic_only_dims: usize,
     /// Slots of each agent's observable field.
     pub(crate) field_slots: usize,
     /// Every agent of a team has this radius (one contact cutoff per team).

@@ -16,7 +16,12 @@ pub struct TeamSpec {
     /// `"agents"` (navigation, pushball), `"predators"` or `"prey"`.
     pub name: String,
     pub n_agents: usize,
+    /// Floats per agent observation, `critic_only_dims` included.
     pub obs_dim: usize,
+    /// The observation's last `critic_only_dims` floats are for the critic alone (centralised
+    /// training: what the agent cannot observe); the actor must not read them. 0 but where a
+    /// scenario asks for a privileged critic.
+    pub critic_only_dims: usize,
     /// Always 2: an acceleration command in `[-1, 1]^2`.
     pub act_dim: usize,
 }
@@ -120,6 +125,7 @@ impl TeamSpec {
             name: t.name.to_string(),
             n_agents: t.n_agents,
             obs_dim: t.obs_dim,
+            critic_only_dims: t.critic_only_dims,
             act_dim: 2,
         }
     }

@@ -71,6 +71,7 @@ fn model() -> ModelConfig {
         lone: LoneRule::Channel,
         critic: CriticKind::Local,
         critic_neighbours: 3,
+        critic_only_dims: 0,
     }
 }
 

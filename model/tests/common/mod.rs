@@ -20,6 +20,7 @@ pub fn small_cfg() -> ModelConfig {
         lone: atoc_model::LoneRule::Channel,
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
+        critic_only_dims: 0,
     }
 }
 
