@@ -175,10 +175,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         // Gradients with respect to inputs need an autodiff device.
         let dev = atoc_model::cpu_device().autodiff();
         let policies = || team_policies(&a, &a.teams, &cfg, dir, &dev);
-        if a.channel_use {
-            if let Some(u) = probes::channel_use(&a, &cfg, policies()?, &dev)? {
-                json.insert("channel_use".into(), u);
-            }
+        if a.channel_use
+            && let Some(u) = probes::channel_use(&a, &cfg, policies()?, &dev)?
+        {
+            json.insert("channel_use".into(), u);
         }
         if a.critic_aim {
             let aim = probes::critic_aim(&a, &cfg, policies()?, &dev)?;
