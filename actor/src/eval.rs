@@ -103,7 +103,7 @@ pub(crate) fn test_rollout(
 }
 
 /// `g` with every member moved by `offset` rows (one env's group in a stack of envs).
-fn shifted(g: &Group, offset: usize) -> Group {
+pub(crate) fn shifted(g: &Group, offset: usize) -> Group {
     Group::from_members(g.members.iter().map(|m| m + offset).collect())
 }
 

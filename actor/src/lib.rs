@@ -7,6 +7,7 @@ pub mod critic_aim;
 pub mod eval;
 pub mod noise;
 pub mod pace;
+pub mod relay_probe;
 pub mod rollout;
 pub mod service;
 pub mod settings;

@@ -58,6 +58,14 @@ pub struct EvalArgs {
     /// if its critic's gradient points there (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub critic_aim: bool,
+    /// Also run the relay probe (navigation): fresh networks of the policy's sizes are trained
+    /// on the states and groups of this policy's games (100 other games), through the channel
+    /// and with it cut, to point every agent at its nearest landmark (supervised) and, for a
+    /// local critic, to maximise the run's trained critic held fixed; scored on these games by
+    /// cosine, sighted and blind agents apart. It says whether the networks and observations can
+    /// carry what blind agents need at all, and whether the critic teaches it (minutes).
+    #[arg(long)]
+    pub relay_probe: bool,
     /// The attention's threshold at test (ATOC: an agent initiates a group when p >= T), in
     /// [0, 1]; the run's own `[actor] threshold` by default. Sweeping it shows what each message
     /// buys: 0 makes every agent an initiator, 1 only those with p = 1. Applies to --against's
@@ -165,12 +173,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 .collect(),
         );
     }
-    if a.channel_use || a.critic_aim {
+    if a.channel_use || a.critic_aim || a.relay_probe {
         let dir = ckpt
             .as_deref()
             .filter(|_| a.policy == PolicyKind::Trained)
             .context(
-                "--channel-use and --critic-aim measure a trained policy: they need --checkpoint",
+                "--channel-use, --critic-aim and --relay-probe measure a trained policy: they \
+                 need --checkpoint",
             )?;
         // Gradients with respect to inputs need an autodiff device.
         let dev = atoc_model::cpu_device().autodiff();
@@ -183,6 +192,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if a.critic_aim {
             let aim = probes::critic_aim(&a, &cfg, policies()?, &dev)?;
             json.insert("critic_aim".into(), aim);
+        }
+        if a.relay_probe {
+            let probe = probes::relay_probe(&a, &cfg, &policies, &dev)?;
+            json.insert("relay_probe".into(), probe);
         }
     }
     if let Some(p) = &a.json {
@@ -463,6 +476,7 @@ mod tests {
             against: None,
             channel_use: false,
             critic_aim: false,
+            relay_probe: false,
             threshold: None,
             eval_seed: 5,
             json: Some(json.to_path_buf()),

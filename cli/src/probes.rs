@@ -1,12 +1,14 @@
 //! `atoc eval`'s measurements of a trained policy beyond its scores, each printed and returned
-//! as JSON: `--channel-use` (how much the actor uses the channel's message) and `--critic-aim`
-//! (where the critic's gradient points each agent).
+//! as JSON: `--channel-use` (how much the actor uses the channel's message), `--critic-aim`
+//! (where the critic's gradient points each agent) and `--relay-probe` (whether fresh networks
+//! can learn, supervised, to point blind agents at their landmarks through the channel).
 
 use anyhow::Result;
 use burn::tensor::Device;
 
 use atoc_actor::TeamPolicy;
 use atoc_actor::critic_aim::Aim;
+use atoc_actor::relay_probe::{Cosines, ProbeBudget, Taught};
 use atoc_cli::config::RunConfig;
 
 use crate::evaluate::EvalArgs;
@@ -97,5 +99,60 @@ pub fn critic_aim(
         "at_landmark": atoc_actor::critic_aim::AT_LANDMARK,
         "sighted": json(&aim.sighted),
         "blind": json(&aim.blind),
+    }))
+}
+
+/// [`atoc_actor::relay_probe::relay_probe`] with the default budget, trained on the games after
+/// the test games' block.
+pub fn relay_probe(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    policies: &dyn Fn() -> Result<Vec<TeamPolicy>>,
+    dev: &Device,
+) -> Result<serde_json::Value> {
+    let budget = ProbeBudget::default();
+    let p = atoc_actor::relay_probe::relay_probe(
+        &cfg.scenario,
+        policies,
+        cfg.actor.clone(),
+        a.episodes,
+        a.eval_seed,
+        budget,
+        dev.clone(),
+    )?;
+    println!(
+        "relay probe (first team; trained on {} games, {} Adam steps; {:.0} % of test agent-steps \
+         in a group): mean cos(output, to nearest landmark) on the test games",
+        budget.train_games,
+        budget.steps,
+        100.0 * p.grouped
+    );
+    println!("  {:<36} {:>10} {:>10}", "", "sighted", "blind");
+    let row = |name: &str, c: &Cosines| {
+        println!("  {name:<36} {:>10.4} {:>10.4}", c.sighted.cos, c.blind.cos)
+    };
+    row("the trained policy's action", &p.policy);
+    row("supervised, through the channel", &p.supervised.channel);
+    row("supervised, channel cut", &p.supervised.cut);
+    if let Some(t) = &p.critic {
+        row("critic-taught, through the channel", &t.channel);
+        row("critic-taught, channel cut", &t.cut);
+    }
+    let json = |c: &Cosines| {
+        serde_json::json!({
+            "sighted": {"rows": c.sighted.rows, "cos": c.sighted.cos},
+            "blind": {"rows": c.blind.rows, "cos": c.blind.cos},
+        })
+    };
+    let taught = |t: &Taught| serde_json::json!({"channel": json(&t.channel), "cut": json(&t.cut)});
+    Ok(serde_json::json!({
+        "train_games": budget.train_games,
+        "steps": budget.steps,
+        "batch": budget.batch,
+        "lr": budget.lr,
+        "grouped": p.grouped,
+        "policy": json(&p.policy),
+        "supervised": taught(&p.supervised),
+        "critic": p.critic.as_ref().map(taught),
     }))
 }
