@@ -63,18 +63,26 @@ pub struct ClassCos {
     pub cos: f64,
 }
 
-/// Held-out cosines, sighted and blind agents apart.
+/// Cosines, sighted and blind agents apart.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Cosines {
     pub sighted: ClassCos,
     pub blind: ClassCos,
 }
 
+/// One probe's cosines on the games it was trained on and on the held-out ones: a probe good on
+/// the first and poor on the second has memorised its games rather than learned the relay.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Fit {
+    pub trained_on: Cosines,
+    pub held_out: Cosines,
+}
+
 /// One teacher's probes: trained through the channel and with it cut.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Taught {
-    pub channel: Cosines,
-    pub cut: Cosines,
+    pub channel: Fit,
+    pub cut: Fit,
 }
 
 /// The probe's result: the trained policy's own actions on the held-out games (for scale), the
@@ -135,14 +143,17 @@ pub fn relay_probe(
     let gather = |games, seed| collect(scenario, policies()?, settings.clone(), games, seed, &dev);
     let train = gather(budget.train_games, seed + episodes as u64)?;
     let test = gather(episodes, seed)?;
-    let probe = |teacher: Teacher, cut: bool| -> Cosines {
+    let probe = |teacher: Teacher, cut: bool| -> Fit {
         let actor = ActorNet::new(&template, budget.seed, &dev);
         let actor = fit(actor, &train, teacher, method, cut, budget, &dev);
-        let outputs: Vec<Vec<f32>> = test
-            .iter()
-            .map(|s| to_vec(act(&actor, &[s], method, cut, template.obs_dim, &dev)))
-            .collect();
-        cosines(&test, |k| &outputs[k], first_blind)
+        let score = |samples: &[Sample]| {
+            let outputs = outputs(&actor, samples, method, cut, template.obs_dim, &dev);
+            cosines(samples, |k| &outputs[k], first_blind)
+        };
+        Fit {
+            trained_on: score(&train),
+            held_out: score(&test),
+        }
     };
     let taught = |teacher: Teacher| Taught {
         channel: probe(teacher, false),
@@ -258,6 +269,28 @@ fn act(
         CommPlan::for_method(method, &groups, segments, rows)
     };
     actor.act(tensor2(&obs, rows, obs_dim, dev), &plan)
+}
+
+/// The outputs for every sample, `[n_agents × 2]` each, in stacks of 64 joint steps.
+fn outputs(
+    actor: &ActorNet,
+    samples: &[Sample],
+    method: Method,
+    cut: bool,
+    obs_dim: usize,
+    dev: &Device,
+) -> Vec<Vec<f32>> {
+    let per_sample = 2 * samples.first().map_or(0, |s| s.dirs.len());
+    samples
+        .chunks(64)
+        .flat_map(|chunk| {
+            let refs: Vec<&Sample> = chunk.iter().collect();
+            let out = to_vec(act(actor, &refs, method, cut, obs_dim, dev));
+            out.chunks(per_sample)
+                .map(<[f32]>::to_vec)
+                .collect::<Vec<_>>()
+        })
+        .collect()
 }
 
 /// `[rows, 2]` unit directions (zeros where none) and the `[rows, 2]` mask of rows that have one.

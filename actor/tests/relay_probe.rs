@@ -74,26 +74,33 @@ fn sighted_agents_are_fitted_and_blind_ones_not_from_their_own_view() {
     assert!(p.grouped > 0.5, "every agent initiates: {p:?}");
     // 4 test games of 10 steps, 3 sighted and 3 blind agents, some of them at a landmark.
     let critic = p.critic.expect("a local critic teaches too");
-    for c in [
-        p.policy,
+    let fits = [
         p.supervised.channel,
         p.supervised.cut,
         critic.channel,
         critic.cut,
-    ] {
+    ];
+    for c in std::iter::once(p.policy).chain(fits.iter().map(|f| f.held_out)) {
         assert!(c.sighted.rows > 0 && c.sighted.rows <= 4 * 10 * 3, "{c:?}");
         assert!(c.blind.rows > 0 && c.blind.rows <= 4 * 10 * 3, "{c:?}");
     }
+    // Its 16 training games, scored as well.
+    for f in fits {
+        assert!(
+            f.trained_on.blind.rows > 4 * f.held_out.blind.rows / 2,
+            "{f:?}"
+        );
+    }
     assert!(
-        p.supervised.cut.sighted.cos > 0.8,
+        p.supervised.cut.held_out.sighted.cos > 0.8,
         "a sighted agent's direction is in its own observation: {p:?}"
     );
     assert!(
-        p.supervised.cut.blind.cos < p.supervised.cut.sighted.cos - 0.3,
+        p.supervised.cut.held_out.blind.cos < p.supervised.cut.held_out.sighted.cos - 0.3,
         "a blind agent's is not: {p:?}"
     );
     assert!(
-        p.supervised.channel.blind.cos > p.supervised.cut.blind.cos + 0.1,
+        p.supervised.channel.held_out.blind.cos > p.supervised.cut.held_out.blind.cos + 0.1,
         "its scouts' messages hold it: {p:?}"
     );
 }

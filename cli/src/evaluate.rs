@@ -66,6 +66,12 @@ pub struct EvalArgs {
     /// carry what blind agents need at all, and whether the critic teaches it (minutes).
     #[arg(long)]
     pub relay_probe: bool,
+    /// Games whose states the relay probe trains on (1..=10000).
+    #[arg(long, default_value_t = 100)]
+    pub probe_games: usize,
+    /// The relay probe's Adam steps per network (1..=1000000).
+    #[arg(long, default_value_t = 3000)]
+    pub probe_steps: usize,
     /// The attention's threshold at test (ATOC: an agent initiates a group when p >= T), in
     /// [0, 1]; the run's own `[actor] threshold` by default. Sweeping it shows what each message
     /// buys: 0 makes every agent an initiator, 1 only those with p = 1. Applies to --against's
@@ -173,6 +179,16 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 .collect(),
         );
     }
+    anyhow::ensure!(
+        (1..=10_000).contains(&a.probe_games),
+        "--probe-games {} is invalid: must be in 1..=10000",
+        a.probe_games
+    );
+    anyhow::ensure!(
+        (1..=1_000_000).contains(&a.probe_steps),
+        "--probe-steps {} is invalid: must be in 1..=1000000",
+        a.probe_steps
+    );
     if a.channel_use || a.critic_aim || a.relay_probe {
         let dir = ckpt
             .as_deref()
@@ -477,6 +493,8 @@ mod tests {
             channel_use: false,
             critic_aim: false,
             relay_probe: false,
+            probe_games: 100,
+            probe_steps: 3000,
             threshold: None,
             eval_seed: 5,
             json: Some(json.to_path_buf()),
@@ -646,5 +664,44 @@ mod tests {
         a.threshold = Some(1.5);
         let e = format!("{:#}", run(a).unwrap_err());
         assert!(e.contains("--threshold 1.5") && e.contains("[0, 1]"), "{e}");
+    }
+
+    /// `--relay-probe` writes every probe's cosines into the JSON, needs navigation (naming it)
+    /// and refuses a budget outside its range, naming the value.
+    #[test]
+    fn relay_probe_is_written_needs_navigation_and_checks_its_budget() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (run_dir, json) = (tmp.path().join("nav"), tmp.path().join("p.json"));
+        let mut cfg = config(Method::Atoc, 4);
+        let mut nav = ScenarioConfig::navigation(4, 4);
+        if let ScenarioConfig::Navigation(c) = &mut nav {
+            (c.episode_len, c.blind_agents) = (6, 2);
+        }
+        cfg.scenario = nav;
+        write_run(&run_dir, &cfg);
+        let probe_args = |dir: &Path| {
+            let mut a = args(dir, &[], &json);
+            (a.paired, a.relay_probe, a.probe_games, a.probe_steps) = (false, true, 2, 3);
+            a
+        };
+        run(probe_args(&run_dir)).unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let p = &t["relay_probe"];
+        assert_eq!(p["steps"], 3, "{p}");
+        for teacher in ["supervised", "critic"] {
+            for part in ["channel", "cut"] {
+                let blind = &p[teacher][part]["held_out"]["blind"];
+                assert!(blind["cos"].as_f64().unwrap().is_finite(), "{p}");
+            }
+        }
+        let mut a = probe_args(&run_dir);
+        a.probe_steps = 0;
+        let e = format!("{:#}", run(a).unwrap_err());
+        assert!(e.contains("--probe-steps 0") && e.contains("1..="), "{e}");
+        let pp = tmp.path().join("pp");
+        write_run(&pp, &config(Method::Atoc, 4));
+        let e = format!("{:#}", run(probe_args(&pp)).unwrap_err());
+        assert!(e.contains("navigation"), "{e}");
     }
 }

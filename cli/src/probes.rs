@@ -8,7 +8,7 @@ use burn::tensor::Device;
 
 use atoc_actor::TeamPolicy;
 use atoc_actor::critic_aim::Aim;
-use atoc_actor::relay_probe::{Cosines, ProbeBudget, Taught};
+use atoc_actor::relay_probe::{Cosines, Fit, ProbeBudget, Taught};
 use atoc_cli::config::RunConfig;
 
 use crate::evaluate::EvalArgs;
@@ -102,15 +102,19 @@ pub fn critic_aim(
     }))
 }
 
-/// [`atoc_actor::relay_probe::relay_probe`] with the default budget, trained on the games after
-/// the test games' block.
+/// [`atoc_actor::relay_probe::relay_probe`] with `--probe-games` and `--probe-steps`, trained
+/// on the games after the test games' block.
 pub fn relay_probe(
     a: &EvalArgs,
     cfg: &RunConfig,
     policies: &dyn Fn() -> Result<Vec<TeamPolicy>>,
     dev: &Device,
 ) -> Result<serde_json::Value> {
-    let budget = ProbeBudget::default();
+    let budget = ProbeBudget {
+        train_games: a.probe_games,
+        steps: a.probe_steps,
+        ..ProbeBudget::default()
+    };
     let p = atoc_actor::relay_probe::relay_probe(
         &cfg.scenario,
         policies,
@@ -122,21 +126,32 @@ pub fn relay_probe(
     )?;
     println!(
         "relay probe (first team; trained on {} games, {} Adam steps; {:.0} % of test agent-steps \
-         in a group): mean cos(output, to nearest landmark) on the test games",
+         in a group): mean cos(output, to nearest landmark), on the test games and on the \
+         probe's own training games",
         budget.train_games,
         budget.steps,
         100.0 * p.grouped
     );
-    println!("  {:<36} {:>10} {:>10}", "", "sighted", "blind");
-    let row = |name: &str, c: &Cosines| {
-        println!("  {name:<36} {:>10.4} {:>10.4}", c.sighted.cos, c.blind.cos)
+    println!(
+        "  {:<36} {:>10} {:>10} {:>12} {:>12}",
+        "", "sighted", "blind", "sighted/own", "blind/own"
+    );
+    let row = |name: &str, test: &Cosines, own: Option<&Cosines>| {
+        let own = own.map_or(String::new(), |c| {
+            format!("{:>12.4} {:>12.4}", c.sighted.cos, c.blind.cos)
+        });
+        println!(
+            "  {name:<36} {:>10.4} {:>10.4} {own}",
+            test.sighted.cos, test.blind.cos
+        )
     };
-    row("the trained policy's action", &p.policy);
-    row("supervised, through the channel", &p.supervised.channel);
-    row("supervised, channel cut", &p.supervised.cut);
+    let fit = |name: &str, f: &Fit| row(name, &f.held_out, Some(&f.trained_on));
+    row("the trained policy's action", &p.policy, None);
+    fit("supervised, through the channel", &p.supervised.channel);
+    fit("supervised, channel cut", &p.supervised.cut);
     if let Some(t) = &p.critic {
-        row("critic-taught, through the channel", &t.channel);
-        row("critic-taught, channel cut", &t.cut);
+        fit("critic-taught, through the channel", &t.channel);
+        fit("critic-taught, channel cut", &t.cut);
     }
     let json = |c: &Cosines| {
         serde_json::json!({
@@ -144,7 +159,9 @@ pub fn relay_probe(
             "blind": {"rows": c.blind.rows, "cos": c.blind.cos},
         })
     };
-    let taught = |t: &Taught| serde_json::json!({"channel": json(&t.channel), "cut": json(&t.cut)});
+    let fit_json = |f: &Fit| serde_json::json!({"held_out": json(&f.held_out), "trained_on": json(&f.trained_on)});
+    let taught =
+        |t: &Taught| serde_json::json!({"channel": fit_json(&t.channel), "cut": fit_json(&t.cut)});
     Ok(serde_json::json!({
         "train_games": budget.train_games,
         "steps": budget.steps,
