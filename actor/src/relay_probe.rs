@@ -7,7 +7,7 @@
 //! - **supervised**: the output is fitted to the unit direction itself (mean squared error);
 //! - **the trained critic** (a local critic only): the actor step of the learner, `−Q(o, μ(o))`
 //!   with the run's critic held fixed, i.e. the signal the policy trained on, without the
-//!   critic moving under it.
+//!   critic moving under it; once from fresh networks and once from the trained actor itself.
 //!
 //! A blind agent's direction is in no observation of its own, only in its scouts' (landmark
 //! offsets) together with where they are, so the probe separates the causes of blind agents
@@ -92,6 +92,9 @@ pub struct RelayProbe {
     pub policy: Cosines,
     pub supervised: Taught,
     pub critic: Option<Taught>,
+    /// The trained actor itself, further taught by its critic held fixed (through its
+    /// channel): does the policy follow its critic once the critic stops moving?
+    pub critic_from_policy: Option<Fit>,
     /// Share of the held-out agent-steps in a group (0 for DDPG: then channel = cut).
     pub grouped: f64,
 }
@@ -125,11 +128,12 @@ pub fn relay_probe(
         );
     };
     let first_blind = nav.n_agents - nav.blind_agents;
-    let (template, method, critic) = {
+    let (template, method, critic, trained) = {
         let mut p = policies()?;
         let first = p.swap_remove(0);
         // Held fixed: only the probe's actor is trained.
-        (first.cfg, first.method, first.nets.critic.no_grad())
+        let critic = first.nets.critic.no_grad();
+        (first.cfg, first.method, critic, first.nets.actor)
     };
     anyhow::ensure!(
         template.act_dim == 2,
@@ -143,9 +147,8 @@ pub fn relay_probe(
     let gather = |games, seed| collect(scenario, policies()?, settings.clone(), games, seed, &dev);
     let train = gather(budget.train_games, seed + episodes as u64)?;
     let test = gather(episodes, seed)?;
-    let probe = |teacher: Teacher, cut: bool| -> Fit {
-        let actor = ActorNet::new(&template, budget.seed, &dev);
-        let actor = fit(actor, &train, teacher, method, cut, budget, &dev);
+    let probe_from = |start: ActorNet, teacher: Teacher, cut: bool| -> Fit {
+        let actor = fit(start, &train, teacher, method, cut, budget, &dev);
         let score = |samples: &[Sample]| {
             let outputs = outputs(&actor, samples, method, cut, template.obs_dim, &dev);
             cosines(samples, |k| &outputs[k], first_blind)
@@ -154,6 +157,9 @@ pub fn relay_probe(
             trained_on: score(&train),
             held_out: score(&test),
         }
+    };
+    let probe = |teacher: Teacher, cut: bool| {
+        probe_from(ActorNet::new(&template, budget.seed, &dev), teacher, cut)
     };
     let taught = |teacher: Teacher| Taught {
         channel: probe(teacher, false),
@@ -164,6 +170,7 @@ pub fn relay_probe(
         policy: cosines(&test, |k| &test[k].actions, first_blind),
         supervised: taught(Teacher::Directions),
         critic: local.then(|| taught(Teacher::Critic(&critic))),
+        critic_from_policy: local.then(|| probe_from(trained, Teacher::Critic(&critic), false)),
         grouped: grouped_share(&test),
     })
 }

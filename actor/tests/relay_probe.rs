@@ -74,11 +74,15 @@ fn sighted_agents_are_fitted_and_blind_ones_not_from_their_own_view() {
     assert!(p.grouped > 0.5, "every agent initiates: {p:?}");
     // 4 test games of 10 steps, 3 sighted and 3 blind agents, some of them at a landmark.
     let critic = p.critic.expect("a local critic teaches too");
+    let from_policy = p
+        .critic_from_policy
+        .expect("a local critic teaches the policy too");
     let fits = [
         p.supervised.channel,
         p.supervised.cut,
         critic.channel,
         critic.cut,
+        from_policy,
     ];
     for c in std::iter::once(p.policy).chain(fits.iter().map(|f| f.held_out)) {
         assert!(c.sighted.rows > 0 && c.sighted.rows <= 4 * 10 * 3, "{c:?}");

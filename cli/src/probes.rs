@@ -153,6 +153,9 @@ pub fn relay_probe(
         fit("critic-taught, through the channel", &t.channel);
         fit("critic-taught, channel cut", &t.cut);
     }
+    if let Some(f) = &p.critic_from_policy {
+        fit("critic-taught, from the trained actor", f);
+    }
     let json = |c: &Cosines| {
         serde_json::json!({
             "sighted": {"rows": c.sighted.rows, "cos": c.sighted.cos},
@@ -171,5 +174,6 @@ pub fn relay_probe(
         "policy": json(&p.policy),
         "supervised": taught(&p.supervised),
         "critic": p.critic.as_ref().map(taught),
+        "critic_from_policy": p.critic_from_policy.as_ref().map(fit_json),
     }))
 }
