@@ -52,13 +52,7 @@ pub fn critic_aim(
     seed: u64,
     dev: Device,
 ) -> Result<CriticAim> {
-    let ScenarioConfig::Navigation(nav) = scenario else {
-        bail!(
-            "the critic's aim is measured towards landmarks: it needs navigation, not {}",
-            scenario.name()
-        );
-    };
-    let first_blind = nav.n_agents - nav.blind_agents;
+    let first_blind = first_blind(scenario, "the critic's aim is measured towards landmarks")?;
     let mut r = test_rollout(
         scenario,
         policies,
@@ -114,6 +108,15 @@ fn action_gradients(
         stacked_neighbourhood(&slots, rows / steps.len(), k).input(obs.clone(), act.clone())
     });
     (to_vec(policy.nets.critic.action_gradient(obs, act, nb)), ad)
+}
+
+/// The index of navigation's first blind agent (the agents from it on observe no landmark),
+/// or an error saying that `what` needs navigation.
+pub(crate) fn first_blind(scenario: &ScenarioConfig, what: &str) -> Result<usize> {
+    let ScenarioConfig::Navigation(nav) = scenario else {
+        bail!("{what}: it needs navigation, not {}", scenario.name());
+    };
+    Ok(nav.n_agents - nav.blind_agents)
 }
 
 /// Per agent of the first team in `env`, the unit vector to its nearest landmark, or `None`

@@ -17,7 +17,7 @@
 //! moving critic); if neither probe does, the architecture or the observation lacks what is
 //! needed.
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
@@ -27,7 +27,7 @@ use rand::{Rng, SeedableRng};
 use atoc_model::{ActorNet, CommPlan, Critic, CriticKind, Group, Method, tensor2, to_vec};
 use atoc_world::ScenarioConfig;
 
-use crate::critic_aim::{cosine, nearest_landmark_directions};
+use crate::critic_aim::{cosine, first_blind, nearest_landmark_directions};
 use crate::eval::{shifted, test_rollout};
 use crate::rollout::{Mode, TeamPolicy};
 use crate::settings::ActorSettings;
@@ -121,13 +121,7 @@ pub fn relay_probe(
     budget: ProbeBudget,
     dev: Device,
 ) -> Result<RelayProbe> {
-    let ScenarioConfig::Navigation(nav) = scenario else {
-        bail!(
-            "the relay probe learns directions to landmarks: it needs navigation, not {}",
-            scenario.name()
-        );
-    };
-    let first_blind = nav.n_agents - nav.blind_agents;
+    let first_blind = first_blind(scenario, "the relay probe learns directions to landmarks")?;
     let (template, method, critic, trained) = {
         let mut p = policies()?;
         let first = p.swap_remove(0);
