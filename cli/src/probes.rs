@@ -1,7 +1,8 @@
 //! `atoc eval`'s measurements of a trained policy beyond its scores, each printed and returned
 //! as JSON: `--channel-use` (how much the actor uses the channel's message), `--critic-aim`
 //! (where the critic's gradient points each agent) and `--relay-probe` (whether fresh networks
-//! can learn, supervised, to point blind agents at their landmarks through the channel).
+//! can learn to point blind agents at their landmarks through the channel, taught by the
+//! directions themselves or by the run's critic held fixed).
 
 use anyhow::Result;
 use burn::tensor::Device;
