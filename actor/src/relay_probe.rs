@@ -24,7 +24,9 @@ use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
-use atoc_model::{ActorNet, CommPlan, Critic, CriticKind, Group, Method, tensor2, to_vec};
+use atoc_model::{
+    ActorNet, ChannelInput, CommPlan, Critic, CriticKind, Group, Method, tensor2, to_vec,
+};
 use atoc_world::ScenarioConfig;
 
 use crate::critic_aim::{cosine, first_blind, nearest_landmark_directions};
@@ -33,7 +35,8 @@ use crate::rollout::{Mode, TeamPolicy};
 use crate::settings::ActorSettings;
 
 /// How the probe trains: games whose states it learns from, Adam steps, joint steps per
-/// minibatch, learning rate, and the seed of the fresh networks and of the minibatches.
+/// minibatch, learning rate, the seed of the fresh networks and of the minibatches, and the
+/// fresh networks' channel input (`None`: the policy's), to try a channel before training it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProbeBudget {
     pub train_games: usize,
@@ -41,6 +44,7 @@ pub struct ProbeBudget {
     pub batch: usize,
     pub lr: f64,
     pub seed: u64,
+    pub channel_input: Option<ChannelInput>,
 }
 
 impl Default for ProbeBudget {
@@ -51,6 +55,7 @@ impl Default for ProbeBudget {
             batch: 16,
             lr: 1e-3,
             seed: 7,
+            channel_input: None,
         }
     }
 }
@@ -127,7 +132,9 @@ pub fn relay_probe(
         let first = p.swap_remove(0);
         // Held fixed: only the probe's actor is trained.
         let critic = first.nets.critic.no_grad();
-        (first.cfg, first.method, critic, first.nets.actor)
+        let mut cfg = first.cfg;
+        cfg.channel_input = budget.channel_input.unwrap_or(cfg.channel_input);
+        (cfg, first.method, critic, first.nets.actor)
     };
     anyhow::ensure!(
         template.act_dim == 2,

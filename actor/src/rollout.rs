@@ -206,7 +206,7 @@ impl Rollout {
         let h = self.policies[team].nets.actor.thoughts(obs_t.clone());
         let plan = self.plan(team, &h, n, mode);
         let actor = &self.policies[team].nets.actor;
-        let h_tilde = actor.integrate(h.clone(), &plan);
+        let h_tilde = actor.integrate_from(&obs_t, h.clone(), &plan);
         let a = actor.policy(h.clone(), h_tilde.clone());
         let mut taken = to_vec(a);
         self.neighbours[team] = self.neighbour_slots(team);

@@ -46,6 +46,7 @@ fn budget() -> ProbeBudget {
         batch: 8,
         lr: 3e-3,
         seed: 7,
+        channel_input: None,
     }
 }
 

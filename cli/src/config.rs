@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use atoc_actor::ActorSettings;
 use atoc_actor::world::ScenarioConfig;
 use atoc_learner::{LearnerSettings, TeamSpec};
-use atoc_model::{CriticKind, LoneRule, Method, ModelConfig};
+use atoc_model::{ChannelInput, CriticKind, LoneRule, Method, ModelConfig};
 
 /// Network sizes shared by every team (the scenario fixes observation and action sizes).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -30,6 +30,9 @@ pub struct NetSizes {
     pub critic: CriticKind,
     /// Neighbour slots of the `neighbours` critic.
     pub critic_neighbours: usize,
+    /// What the channel reads per group member: `thoughts` (the paper's) or `relative` (each
+    /// member's thought with its position relative to the receiver; one sequence per receiver).
+    pub channel_input: ChannelInput,
 }
 
 impl Default for NetSizes {
@@ -45,6 +48,7 @@ impl Default for NetSizes {
             lone: m.lone,
             critic: m.critic,
             critic_neighbours: m.critic_neighbours,
+            channel_input: m.channel_input,
         }
     }
 }
@@ -65,6 +69,7 @@ impl NetSizes {
             lone: self.lone,
             critic: self.critic,
             critic_neighbours: self.critic_neighbours,
+            channel_input: self.channel_input,
         }
     }
 }

@@ -10,6 +10,7 @@ use anyhow::{Context, Result, bail};
 use atoc_actor::TeamPolicy;
 use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_baseline, summarise};
 use atoc_actor::rollout::FinishedEpisode;
+use atoc_model::ChannelInput;
 
 use crate::probes;
 use atoc_cli::config::{ConfigArgs, RunConfig};
@@ -72,6 +73,11 @@ pub struct EvalArgs {
     /// The relay probe's Adam steps per network (1..=1000000).
     #[arg(long, default_value_t = 3000)]
     pub probe_steps: usize,
+    /// The relay probe's fresh networks' channel input: `thoughts` (the paper's) or `relative`
+    /// (each member's thought with its offset to the receiver); the policy's own by default.
+    /// Tests a channel on the policy's states before any training run.
+    #[arg(long, value_name = "INPUT", value_parser = parse_channel_input)]
+    pub probe_channel: Option<ChannelInput>,
     /// The attention's threshold at test (ATOC: an agent initiates a group when p >= T), in
     /// [0, 1]; the run's own `[actor] threshold` by default. Sweeping it shows what each message
     /// buys: 0 makes every agent an initiator, 1 only those with p = 1. Applies to --against's
@@ -95,6 +101,16 @@ pub struct EvalArgs {
 pub struct TeamSource {
     pub team: String,
     pub run: PathBuf,
+}
+
+fn parse_channel_input(s: &str) -> Result<ChannelInput, String> {
+    match s {
+        "thoughts" => Ok(ChannelInput::Thoughts),
+        "relative" => Ok(ChannelInput::Relative),
+        _ => Err(format!(
+            "{s:?} is not a channel input: expected thoughts or relative"
+        )),
+    }
 }
 
 fn parse_team_source(s: &str) -> Result<TeamSource, String> {
@@ -495,6 +511,7 @@ mod tests {
             relay_probe: false,
             probe_games: 100,
             probe_steps: 3000,
+            probe_channel: None,
             threshold: None,
             eval_seed: 5,
             json: Some(json.to_path_buf()),
@@ -684,11 +701,17 @@ mod tests {
             (a.paired, a.relay_probe, a.probe_games, a.probe_steps) = (false, true, 2, 3);
             a
         };
-        run(probe_args(&run_dir)).unwrap();
+        let mut relative = probe_args(&run_dir);
+        relative.probe_channel = Some(ChannelInput::Relative);
+        run(relative).unwrap();
         let t: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         let p = &t["relay_probe"];
-        assert_eq!(p["steps"], 3, "{p}");
+        assert_eq!(
+            (&p["steps"], &p["channel_input"]),
+            (&3.into(), &"relative".into()),
+            "{p}"
+        );
         for teacher in ["supervised", "critic"] {
             for part in ["channel", "cut"] {
                 let blind = &p[teacher][part]["held_out"]["blind"];

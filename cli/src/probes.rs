@@ -114,8 +114,10 @@ pub fn relay_probe(
     let budget = ProbeBudget {
         train_games: a.probe_games,
         steps: a.probe_steps,
+        channel_input: a.probe_channel,
         ..ProbeBudget::default()
     };
+    let policy_input = cfg.net.channel_input;
     let p = atoc_actor::relay_probe::relay_probe(
         &cfg.scenario,
         policies,
@@ -171,6 +173,7 @@ pub fn relay_probe(
         "steps": budget.steps,
         "batch": budget.batch,
         "lr": budget.lr,
+        "channel_input": budget.channel_input.unwrap_or(policy_input),
         "grouped": p.grouped,
         "policy": json(&p.policy),
         "supervised": taught(&p.supervised),

@@ -176,6 +176,7 @@ fn core(critic: CriticKind, method: Method) -> LearnerCore {
         critic,
         critic_neighbours: SLOTS as usize,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     };
     let settings = LearnerSettings {
         hyper: Hyper::default(),

@@ -36,6 +36,7 @@ fn cfg() -> ModelConfig {
         critic: CriticKind::Local,
         critic_neighbours: 3,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     }
 }
 

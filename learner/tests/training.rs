@@ -26,6 +26,7 @@ fn small_cfg() -> ModelConfig {
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     }
 }
 
@@ -109,6 +110,52 @@ fn repeated_updates_fit_the_critic_for_every_method() {
 
 /// `k` initiator thoughts whose first unit decides whether communication helped: ΔQ > 0 (of
 /// random size) where it is 1, ΔQ < 0 where it is 0; the other units are noise.
+/// ATOC with the relative channel trains through the learner's update: the channel's offset
+/// inputs receive gradient (their weights move) and the critic fits as with the paper's input.
+#[test]
+fn the_relative_channel_trains_through_the_update() {
+    let cfg = ModelConfig {
+        channel_input: atoc_model::ChannelInput::Relative,
+        ..small_cfg()
+    };
+    let hyper = Hyper {
+        tau: 0.05,
+        ..Hyper::default()
+    };
+    let dev = atoc_model::cpu_device();
+    let mut t = TeamTrainer::new("agents", Method::Atoc, cfg.clone(), hyper, 11, &dev);
+    let data = steps(&mut StdRng::seed_from_u64(5), 16);
+    let refs: Vec<&JointStep> = data.iter().collect();
+    let batch = split(&refs, Method::Atoc, N, OBS, 2, 0);
+    // w_ih is [2, thought + 2, 4H]: the offset rows are the last two of each direction.
+    let offset_rows = |t: &TeamTrainer| {
+        let w = atoc_model::to_vec(t.online().actor.channel.w_ih.val());
+        let (d, g) = (cfg.thought_dim + 2, 4 * cfg.lstm_hidden);
+        (0..2)
+            .flat_map(|dir| w[(dir * d + d - 2) * g..(dir * d + d) * g].to_vec())
+            .collect::<Vec<f32>>()
+    };
+    let before = offset_rows(&t);
+    let first = t.update(&batch);
+    let mut last = first;
+    for _ in 0..150 {
+        last = t.update(&batch);
+    }
+    assert_eq!(last.phases, 2);
+    assert!(
+        last.critic_loss < 0.5 * first.critic_loss,
+        "{} -> {}",
+        first.critic_loss,
+        last.critic_loss
+    );
+    let moved = before
+        .iter()
+        .zip(offset_rows(&t))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f32::max);
+    assert!(moved > 1e-4, "the offset weights did not move ({moved})");
+}
+
 fn feature_batch(rng: &mut StdRng, k: usize) -> (Vec<f32>, Vec<f32>) {
     let helped: Vec<bool> = (0..k).map(|_| rng.random::<bool>()).collect();
     let thoughts = (0..k * 8)

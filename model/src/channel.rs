@@ -51,12 +51,18 @@ impl Channel {
         let bias = self.bias.val().reshape([2, 1, 4 * h]);
         // All time steps' input projections at once.
         let proj = x.reshape([2, steps * groups, d_in]).matmul(self.w_ih.val()) + bias;
+        self.run_projected(proj, steps, groups)
+    }
+
+    /// [`Self::run_wave`] from the input projections already made (`[2, steps * groups, 4H]`,
+    /// bias included): for callers that share one projection among several sequences.
+    pub(crate) fn run_projected(&self, proj: Tensor<3>, steps: usize, groups: usize) -> Tensor<2> {
         let w_hh = self.w_hh.val();
         let out = match crate::lstm_wave::run(proj.clone(), w_hh.clone(), steps) {
             Some(out) => out,
             None => recurrence(proj, w_hh, steps),
         };
-        out.reshape([2 * steps * groups, h])
+        out.reshape([2 * steps * groups, self.hidden()])
     }
 
     /// Every row as a group of its own (one step from the zero state in each direction), in one

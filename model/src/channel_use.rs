@@ -87,8 +87,8 @@ pub fn channel_use(
     if rows.is_empty() {
         return None;
     }
-    let h = actor.thoughts(obs).detach();
-    let h_tilde = actor.integrate(h.clone(), plan).detach();
+    let h = actor.thoughts(obs.clone()).detach();
+    let h_tilde = actor.integrate_from(&obs, h.clone(), plan).detach();
     let a = to_vec(actor.policy(h.clone(), h_tilde.clone()));
     let act_dim = a.len() / rows_n;
     let distance = |b: &[f32]| mean_row_distance(&a, b, act_dim, &rows);

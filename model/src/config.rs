@@ -30,6 +30,24 @@ pub enum CriticKind {
     Neighbours,
 }
 
+/// What the channel reads for each group member (docs/architecture.md "Channel input").
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChannelInput {
+    /// The paper's: the members' thoughts, one sequence per group.
+    #[default]
+    Thoughts,
+    /// Each member's thought with its position relative to the receiving member, one sequence
+    /// per receiver (a group of k runs k sequences). A scout's landmark offsets then become the
+    /// receiver's by one addition, which the paper's channel would have to learn to compose
+    /// from absolute positions; it costs k times the channel's arithmetic.
+    Relative,
+}
+
+/// Columns of an observation holding the agent's own position (the world's layout puts
+/// `[vx, vy, px, py]` first in every scenario); the relative channel reads them.
+pub const OWN_POSITION: std::ops::Range<usize> = 2..4;
+
 /// Sizes of one team's networks. Defaults are the paper's (docs/architecture.md "Model").
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelConfig {
@@ -58,6 +76,8 @@ pub struct ModelConfig {
     /// block for centralised training); the actor's encoder reads the first
     /// `obs_dim − critic_only_dims`. 0 by default.
     pub critic_only_dims: usize,
+    /// What the channel reads per member.
+    pub channel_input: ChannelInput,
 }
 
 /// Most neighbour slots a critic may have.
@@ -91,6 +111,16 @@ impl ModelConfig {
             critic: CriticKind::default(),
             critic_neighbours: 3,
             critic_only_dims: 0,
+            channel_input: ChannelInput::default(),
+        }
+    }
+
+    /// Floats per member the channel reads: the thought, and with the relative input the
+    /// member's 2-d offset to the receiver.
+    pub fn channel_input_dim(&self) -> usize {
+        match self.channel_input {
+            ChannelInput::Thoughts => self.thought_dim,
+            ChannelInput::Relative => self.thought_dim + OWN_POSITION.len(),
         }
     }
 
@@ -143,6 +173,16 @@ impl ModelConfig {
                 allowed: format!(
                     "must be below obs_dim = {} (the actor must observe something)",
                     self.obs_dim
+                ),
+            });
+        }
+        if self.channel_input == ChannelInput::Relative && self.obs_dim < OWN_POSITION.end {
+            return Err(ConfigError {
+                field: "obs_dim",
+                value: self.obs_dim.to_string(),
+                allowed: format!(
+                    "must be at least {} for the relative channel (it reads the own position)",
+                    OWN_POSITION.end
                 ),
             });
         }

@@ -31,7 +31,7 @@ pub fn delta_q(
     let n = obs.dims()[0];
     let plan = CommPlan::groups(groups, n);
     let h = nets.actor.thoughts(obs.clone());
-    let h_tilde = nets.actor.integrate(h.clone(), &plan);
+    let h_tilde = nets.actor.integrate_from(&obs, h.clone(), &plan);
     delta_q_given(nets, &obs, &h, &h_tilde, groups, nb)
 }
 

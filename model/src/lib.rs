@@ -24,7 +24,8 @@ pub use burn;
 pub use channel::Channel;
 pub use channel_use::{ChannelUse, channel_use};
 pub use config::{
-    ConfigError, CriticKind, LoneRule, MAX_CRITIC_NEIGHBOURS, Method, ModelConfig, UnknownMethod,
+    ChannelInput, ConfigError, CriticKind, LoneRule, MAX_CRITIC_NEIGHBOURS, Method, ModelConfig,
+    OWN_POSITION, UnknownMethod,
 };
 pub use delta_q::{delta_q, delta_q_given};
 #[cfg(feature = "cuda")]

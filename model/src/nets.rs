@@ -7,7 +7,7 @@ use burn::tensor::activation::{relu, sigmoid, tanh};
 use burn::tensor::{Device, Tensor};
 
 use crate::channel::Channel;
-use crate::config::{LoneRule, ModelConfig};
+use crate::config::{ChannelInput, LoneRule, ModelConfig, OWN_POSITION};
 use crate::dense::linear_relu;
 use crate::grouping::Group;
 use crate::init::ParamInit;
@@ -41,6 +41,9 @@ pub struct ActorNet {
     /// block, `ModelConfig::critic_only_dims`).
     #[module(skip)]
     pub critic_only_dims: usize,
+    /// What the channel reads per member (a structural choice, fixed by the config).
+    #[module(skip)]
+    pub channel_input: ChannelInput,
 }
 
 /// `Q(o, a)` per agent, or `Q(o, a, o_N, a_N)` with `slots` neighbour slots (0: local).
@@ -93,7 +96,7 @@ impl ActorNet {
                 ),
                 l2: init.linear(cfg.encoder_hidden, cfg.thought_dim, device),
             },
-            channel: Channel::init(cfg.thought_dim, cfg.lstm_hidden, init, device),
+            channel: Channel::init(cfg.channel_input_dim(), cfg.lstm_hidden, init, device),
             policy: PolicyHead {
                 l1: init.linear(2 * cfg.thought_dim, cfg.policy_hidden[0], device),
                 l2: init.linear(cfg.policy_hidden[0], cfg.policy_hidden[1], device),
@@ -101,6 +104,7 @@ impl ActorNet {
             },
             lone: cfg.lone,
             critic_only_dims: cfg.critic_only_dims,
+            channel_input: cfg.channel_input,
         }
     }
 
@@ -118,10 +122,29 @@ impl ActorNet {
         linear_relu(&self.encoder.l2, linear_relu(&self.encoder.l1, obs))
     }
 
+    /// `h̃` for every row of `obs` (whose thoughts are `h`), `[B, thought]`: [`Self::integrate`],
+    /// given the rows' own positions where the relative channel needs them.
+    pub fn integrate_from(&self, obs: &Tensor<2>, h: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
+        match (self.channel_input, plan) {
+            (ChannelInput::Relative, CommPlan::Groups(p) | CommPlan::Sequence(p))
+                if p.n_waves() > 0 =>
+            {
+                let pos = obs
+                    .clone()
+                    .narrow(1, OWN_POSITION.start, OWN_POSITION.len());
+                let bank = crate::plan::relative::bank(self, h.clone(), pos, p);
+                self.finish_bank(h, bank, p)
+            }
+            _ => self.integrate(h, plan),
+        }
+    }
+
     /// `h̃` for every row, `[B, thought]`; rows in no group get [`Self::alone`].
     ///
     /// # Panics
-    /// If a group plan was built for a different number of rows than `h` has.
+    /// If a group plan was built for a different number of rows than `h` has, or if the net
+    /// has the relative channel and the plan has groups (it needs positions:
+    /// [`Self::integrate_from`]).
     pub fn integrate(&self, h: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
         match plan {
             CommPlan::None => self.alone(h),
@@ -136,16 +159,14 @@ impl ActorNet {
                 if p.n_waves() == 0 {
                     return self.alone(h);
                 }
+                assert!(
+                    self.channel_input == ChannelInput::Thoughts,
+                    "the relative channel needs the rows' positions: call integrate_from"
+                );
                 let t = p.tensors(&h.device());
                 let bank = crate::channel_bank::run(h.clone(), &self.channel, p)
                     .unwrap_or_else(|| self.bank_in_burn_ops(h.clone(), &t));
-                match (&t.lone_rows, self.lone) {
-                    (Some(lone), LoneRule::Channel) => {
-                        let alone = self.alone(h.select(0, lone.clone()));
-                        Tensor::cat(vec![bank, alone], 0).select(0, t.final_loc_lone)
-                    }
-                    _ => bank.select(0, t.final_loc),
-                }
+                self.finish_bank(h, bank, p)
             }
             CommPlan::Mean(p) => {
                 let t = p.tensors(h.dims()[0], &h.device());
@@ -166,12 +187,36 @@ impl ActorNet {
         bank
     }
 
+    /// Each row's final `h̃` from the bank after every wave of `p`, the lone rows by their rule.
+    fn finish_bank(&self, h: Tensor<2>, bank: Tensor<2>, p: &crate::plan::GroupPlan) -> Tensor<2> {
+        let t = p.tensors(&h.device());
+        match (&t.lone_rows, self.lone) {
+            (Some(lone), LoneRule::Channel) => {
+                let alone = self.alone(h.select(0, lone.clone()));
+                Tensor::cat(vec![bank, alone], 0).select(0, t.final_loc_lone)
+            }
+            _ => bank.select(0, t.final_loc),
+        }
+    }
+
     /// `h̃` of agents that communicate with nobody, by the net's [`LoneRule`]: the channel run on
-    /// each row as a group of one, or `h` itself.
+    /// each row as a group of one (with the relative input, at offset 0 from itself), or `h`.
     pub fn alone(&self, h: Tensor<2>) -> Tensor<2> {
         match self.lone {
-            LoneRule::Channel => self.channel.run_alone(h),
+            LoneRule::Channel => self.channel.run_alone(self.with_zero_offsets(h)),
             LoneRule::Identity => h,
+        }
+    }
+
+    /// `h` as the channel reads it when every member is its own receiver: with the relative
+    /// input, two zero columns appended.
+    pub(crate) fn with_zero_offsets(&self, h: Tensor<2>) -> Tensor<2> {
+        match self.channel_input {
+            ChannelInput::Thoughts => h,
+            ChannelInput::Relative => {
+                let zeros = Tensor::zeros([h.dims()[0], OWN_POSITION.len()], &h.device());
+                Tensor::cat(vec![h, zeros], 1)
+            }
         }
     }
 
@@ -210,8 +255,8 @@ impl ActorNet {
 
     /// Thoughts, channel and policy in one call (noise-free actions).
     pub fn act(&self, obs: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
-        let h = self.thoughts(obs);
-        let h_tilde = self.integrate(h.clone(), plan);
+        let h = self.thoughts(obs.clone());
+        let h_tilde = self.integrate_from(&obs, h.clone(), plan);
         self.policy(h, h_tilde)
     }
 }

@@ -11,6 +11,8 @@ use crate::config::Method;
 use crate::device::index_tensor;
 use crate::grouping::Group;
 
+pub(crate) mod relative;
+
 /// A group list that cannot run through the channel.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PlanError {
@@ -195,6 +197,8 @@ pub(crate) struct Wave {
     pub bwd_out: Vec<usize>,
     pub steps: usize,
     pub groups: usize,
+    /// The plan's groups in this wave, in wave order (indices into `GroupPlan::groups`).
+    pub group_ids: Vec<usize>,
 }
 
 /// Groups scheduled into waves. The bank of thoughts starts as `h` (rows `0..n_rows`); each wave
@@ -212,6 +216,8 @@ pub struct GroupPlan {
     /// `final_loc` when the lone rows' `h̃` are appended to the bank after the last wave.
     final_loc_lone: Vec<usize>,
     cache: DeviceCache<PlanTensors>,
+    /// The relative channel's waves (built on first use: most nets never ask).
+    relative: DeviceCache<relative::RelTensors>,
 }
 
 impl Clone for GroupPlan {
@@ -224,6 +230,7 @@ impl Clone for GroupPlan {
             lone: self.lone.clone(),
             final_loc_lone: self.final_loc_lone.clone(),
             cache: DeviceCache::default(),
+            relative: DeviceCache::default(),
         }
     }
 }
@@ -246,13 +253,9 @@ impl GroupPlan {
         let mut bank_rows = n_rows;
         let mut waves = Vec::with_capacity(n_waves);
         for w in 0..n_waves {
-            let members: Vec<&Group> = groups
-                .iter()
-                .zip(&wave_of)
-                .filter(|&(_, &gw)| gw == w)
-                .map(|(g, _)| g)
-                .collect();
-            let wave = build_wave(&members, &loc);
+            let group_ids: Vec<usize> = (0..groups.len()).filter(|&g| wave_of[g] == w).collect();
+            let members: Vec<&Group> = group_ids.iter().map(|&g| &groups[g]).collect();
+            let wave = build_wave(&members, &loc, group_ids);
             // Outputs land after the current bank in member order.
             for (k, &row) in members.iter().flat_map(|g| g.members.iter()).enumerate() {
                 loc[row] = bank_rows + k;
@@ -273,6 +276,7 @@ impl GroupPlan {
             lone,
             final_loc_lone,
             cache: DeviceCache::default(),
+            relative: DeviceCache::default(),
         })
     }
 
@@ -364,7 +368,7 @@ fn schedule(groups: &[Group], n_rows: usize) -> Vec<usize> {
 }
 
 /// Padded, time-major index layout of one wave (see `Channel::run_wave`).
-fn build_wave(groups: &[&Group], loc: &[usize]) -> Wave {
+fn build_wave(groups: &[&Group], loc: &[usize], group_ids: Vec<usize>) -> Wave {
     let n_groups = groups.len();
     let steps = groups.iter().map(|g| g.len()).max().unwrap_or(0);
     // Padding reads bank row 0: its outputs come after every real step and are never read.
@@ -387,6 +391,7 @@ fn build_wave(groups: &[&Group], loc: &[usize]) -> Wave {
         bwd_out,
         steps,
         groups: n_groups,
+        group_ids,
     }
 }
 

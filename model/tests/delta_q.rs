@@ -22,6 +22,7 @@ fn cfg() -> ModelConfig {
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     }
 }
 

@@ -72,6 +72,7 @@ fn model() -> ModelConfig {
         critic: CriticKind::Local,
         critic_neighbours: 3,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     }
 }
 

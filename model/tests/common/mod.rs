@@ -21,6 +21,7 @@ pub fn small_cfg() -> ModelConfig {
         critic: atoc_model::CriticKind::Local,
         critic_neighbours: 3,
         critic_only_dims: 0,
+        channel_input: Default::default(),
     }
 }
 
