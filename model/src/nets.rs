@@ -129,6 +129,13 @@ impl ActorNet {
             (ChannelInput::Relative, CommPlan::Groups(p) | CommPlan::Sequence(p))
                 if p.n_waves() > 0 =>
             {
+                let rows = h.dims()[0];
+                assert_eq!(
+                    rows,
+                    p.n_rows(),
+                    "plan built for {} rows, got {rows}",
+                    p.n_rows()
+                );
                 let pos = obs
                     .clone()
                     .narrow(1, OWN_POSITION.start, OWN_POSITION.len());
