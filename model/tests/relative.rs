@@ -192,7 +192,7 @@ fn loss(
 fn trained_error(plan: &CommPlan) -> f32 {
     let cfg = relative_cfg();
     let dev = cpu_device().autodiff();
-    // Seed 1: with seed 5 this small net starts saturated and learns nothing, cut or not.
+    // Seed 1: with seed 5 this small net learns nothing, cut or not (seeds 1-3 all learn).
     let mut actor = ActorNet::new(&cfg, 1, &dev);
     let mut opt = AdamConfig::new().init();
     let mut r = rng(17);
