@@ -129,13 +129,7 @@ impl ActorNet {
             (ChannelInput::Relative, CommPlan::Groups(p) | CommPlan::Sequence(p))
                 if p.n_waves() > 0 =>
             {
-                let rows = h.dims()[0];
-                assert_eq!(
-                    rows,
-                    p.n_rows(),
-                    "plan built for {} rows, got {rows}",
-                    p.n_rows()
-                );
+                assert_rows(&h, p);
                 let pos = obs
                     .clone()
                     .narrow(1, OWN_POSITION.start, OWN_POSITION.len());
@@ -156,13 +150,7 @@ impl ActorNet {
         match plan {
             CommPlan::None => self.alone(h),
             CommPlan::Groups(p) | CommPlan::Sequence(p) => {
-                let rows = h.dims()[0];
-                assert_eq!(
-                    rows,
-                    p.n_rows(),
-                    "plan built for {} rows, got {rows}",
-                    p.n_rows()
-                );
+                assert_rows(&h, p);
                 if p.n_waves() == 0 {
                     return self.alone(h);
                 }
@@ -231,7 +219,21 @@ impl ActorNet {
     /// member entering with its latest `h̃`, agents in no group by [`Self::alone`]. Slow (one
     /// channel call per group); for tests and for reading.
     pub fn integrate_one_by_one(&self, h: Tensor<2>, groups: &[Group]) -> Tensor<2> {
-        let mut rows: Vec<Tensor<2>> = h.clone().iter_dim(0).collect();
+        let mut rows = self.rows_before_groups(h, groups);
+        for g in groups {
+            let x = Tensor::cat(g.members.iter().map(|&m| rows[m].clone()).collect(), 0);
+            let out = self.channel.run_single(x);
+            for (p, &m) in g.members.iter().enumerate() {
+                rows[m] = out.clone().narrow(0, p, 1);
+            }
+        }
+        Tensor::cat(rows, 0)
+    }
+
+    /// Each row of `h` as the one-by-one references start: rows in no group already by
+    /// [`Self::alone`], the others as they are.
+    pub(crate) fn rows_before_groups(&self, h: Tensor<2>, groups: &[Group]) -> Vec<Tensor<2>> {
+        let mut rows: Vec<Tensor<2>> = h.iter_dim(0).collect();
         let mut grouped = vec![false; rows.len()];
         groups
             .iter()
@@ -242,14 +244,7 @@ impl ActorNet {
                 *row = self.alone(row.clone());
             }
         }
-        for g in groups {
-            let x = Tensor::cat(g.members.iter().map(|&m| rows[m].clone()).collect(), 0);
-            let out = self.channel.run_single(x);
-            for (p, &m) in g.members.iter().enumerate() {
-                rows[m] = out.clone().narrow(0, p, 1);
-            }
-        }
-        Tensor::cat(rows, 0)
+        rows
     }
 
     /// `a = μ_II(h, h̃)`, `[B, act]`.
@@ -266,6 +261,18 @@ impl ActorNet {
         let h_tilde = self.integrate_from(&obs, h.clone(), plan);
         self.policy(h, h_tilde)
     }
+}
+
+/// # Panics
+/// If `p` was built for a different number of rows than `h` has.
+fn assert_rows(h: &Tensor<2>, p: &crate::plan::GroupPlan) {
+    let rows = h.dims()[0];
+    assert_eq!(
+        rows,
+        p.n_rows(),
+        "plan built for {} rows, got {rows}",
+        p.n_rows()
+    );
 }
 
 impl Critic {

@@ -182,17 +182,7 @@ impl ActorNet {
         groups: &[crate::Group],
     ) -> Tensor<2> {
         let device = h.device();
-        let mut rows: Vec<Tensor<2>> = h.clone().iter_dim(0).collect();
-        let mut grouped = vec![false; rows.len()];
-        groups
-            .iter()
-            .flat_map(|g| &g.members)
-            .for_each(|&m| grouped[m] = true);
-        for (r, row) in rows.iter_mut().enumerate() {
-            if !grouped[r] {
-                *row = self.alone(row.clone());
-            }
-        }
+        let mut rows = self.rows_before_groups(h, groups);
         for g in groups {
             let outs: Vec<Tensor<2>> = g
                 .members
