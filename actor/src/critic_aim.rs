@@ -1,20 +1,25 @@
-//! Where a trained critic points each agent, on navigation's test games: the cosine between
-//! `∂Q_i/∂a_i` at the policy's own action and the direction from agent i to its nearest
-//! landmark, and the same cosine for the action itself, for the agents that observe landmarks
-//! and for the blind ones (the relay variant) apart.
+//! Where a trained critic points each agent on the test games: the cosine between `∂Q_i/∂a_i`
+//! at the policy's own action and a reference direction, and the same cosine for the action
+//! itself. The reference ([`Towards`]): in navigation the direction from agent i to its nearest
+//! landmark, for the agents that observe landmarks and the blind ones (the relay variant) apart;
+//! in pushball and predator–prey the direction of the scripted ceiling's action for that agent
+//! (`atoc_world::scripted`: go behind the ball and push it to the centre; chase the nearest
+//! prey), for the first team.
 //!
 //! The actor step follows `∂Q/∂a`, so a blind agent can only learn to head for a landmark it
 //! cannot see if its critic's gradient points there: a grad cosine near 0 for the blind agents
 //! where the sighted ones' is high says the critic is the bottleneck, not the channel; a high
 //! grad cosine with a low action cosine says the credit is there and the policy has not (yet)
-//! learned to follow it. Agents within [`AT_LANDMARK`] of a landmark are left out (no
-//! direction to go).
+//! learned to follow it. The same reading holds against the scripted action: a critic whose
+//! gradient has no component along what the ceiling does gives the actor nothing to learn the
+//! task from. Agents within [`AT_LANDMARK`] of a landmark, and agents whose scripted action is
+//! below [`MIN_SCRIPTED`] (a pusher easing off at the target), are left out (no direction to go).
 
 use anyhow::{Result, bail};
 use burn::tensor::Device;
 
 use atoc_model::{tensor2, to_vec};
-use atoc_world::{ScenarioConfig, VecWorld};
+use atoc_world::{ScenarioConfig, VecWorld, scripted};
 
 use crate::eval::test_rollout;
 use crate::rollout::{Mode, TeamEnvStep, TeamPolicy, stacked_neighbourhood};
@@ -22,6 +27,38 @@ use crate::settings::ActorSettings;
 
 /// The occupancy radius of navigation's "% occupied": an agent this near is at its landmark.
 pub const AT_LANDMARK: f32 = 0.1;
+
+/// An action component this close to the tanh's bound counts as saturated.
+pub const SATURATED: f32 = 0.99;
+
+/// A scripted action shorter than this (in `[-1, 1]^2` units) gives no reference direction.
+pub const MIN_SCRIPTED: f32 = 1e-3;
+
+/// What the aim is measured against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Towards {
+    /// Navigation: the unit vector to the agent's nearest landmark.
+    #[default]
+    NearestLandmark,
+    /// Other scenarios: the direction of the scripted ceiling's action.
+    ScriptedAction,
+}
+
+impl Towards {
+    pub fn of(scenario: &ScenarioConfig) -> Self {
+        match scenario {
+            ScenarioConfig::Navigation(_) => Self::NearestLandmark,
+            _ => Self::ScriptedAction,
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Self::NearestLandmark => "the nearest landmark",
+            Self::ScriptedAction => "the scripted action",
+        }
+    }
+}
 
 /// One class of agents' means over the agent-steps measured.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -33,11 +70,17 @@ pub struct Aim {
     pub action_cos: f64,
     /// Mean `‖∂Q_i/∂a_i‖`: how strongly the critic pulls at all.
     pub grad_norm: f64,
+    /// Share of action components beyond [`SATURATED`] in magnitude: the actor's tanh passes
+    /// almost none of the critic's gradient there (`1 − a²` < 0.02), so a saturated actor
+    /// cannot follow a critic that points elsewhere.
+    pub saturated: f64,
 }
 
-/// The sighted agents' aim and the blind agents' (empty without blind agents).
+/// The sighted agents' aim and the blind agents' (empty without blind agents; outside
+/// navigation every agent counts as sighted).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct CriticAim {
+    pub towards: Towards,
     pub sighted: Aim,
     pub blind: Aim,
 }
@@ -52,7 +95,12 @@ pub fn critic_aim(
     seed: u64,
     dev: Device,
 ) -> Result<CriticAim> {
-    let first_blind = first_blind(scenario, "the critic's aim is measured towards landmarks")?;
+    let towards = Towards::of(scenario);
+    // Only navigation's relay variant has blind agents (those from this index on).
+    let first_blind = match scenario {
+        ScenarioConfig::Navigation(nav) => nav.n_agents - nav.blind_agents,
+        _ => usize::MAX,
+    };
     let mut r = test_rollout(
         scenario,
         policies,
@@ -66,7 +114,7 @@ pub fn critic_aim(
     let mut done = 0;
     while done < episodes {
         let aims: Vec<Vec<Option<[f32; 2]>>> = (0..r.n_envs())
-            .map(|env| nearest_landmark_directions(&r.world, env))
+            .map(|env| reference_directions(towards, &r.world, env))
             .collect();
         let out = r.step(Mode::Eval)?;
         let steps: Vec<&TeamEnvStep> = out.steps.iter().filter(|s| s.team == 0).collect();
@@ -83,6 +131,7 @@ pub fn critic_aim(
         done += out.finished.len();
     }
     Ok(CriticAim {
+        towards,
         sighted: sums[0].mean(),
         blind: sums[1].mean(),
     })
@@ -119,6 +168,31 @@ pub(crate) fn first_blind(scenario: &ScenarioConfig, what: &str) -> Result<usize
     Ok(nav.n_agents - nav.blind_agents)
 }
 
+/// Per agent of the first team in `env`, the unit vector `towards` its reference, or `None`
+/// where it has none.
+pub fn reference_directions(
+    towards: Towards,
+    world: &VecWorld,
+    env: usize,
+) -> Vec<Option<[f32; 2]>> {
+    match towards {
+        Towards::NearestLandmark => nearest_landmark_directions(world, env),
+        Towards::ScriptedAction => scripted_directions(world, env),
+    }
+}
+
+/// Per agent of the first team in `env`, the unit vector of its scripted action, or `None`
+/// below [`MIN_SCRIPTED`].
+pub fn scripted_directions(world: &VecWorld, env: usize) -> Vec<Option<[f32; 2]>> {
+    scripted::env_actions(world.env(env))[0]
+        .chunks_exact(2)
+        .map(|a| {
+            let n = a[0].hypot(a[1]);
+            (n >= MIN_SCRIPTED).then(|| [a[0] / n, a[1] / n])
+        })
+        .collect()
+}
+
 /// Per agent of the first team in `env`, the unit vector to its nearest landmark, or `None`
 /// within [`AT_LANDMARK`] of one.
 pub fn nearest_landmark_directions(world: &VecWorld, env: usize) -> Vec<Option<[f32; 2]>> {
@@ -145,6 +219,7 @@ struct AimSums {
     grad_cos: f64,
     action_cos: f64,
     grad_norm: f64,
+    saturated: f64,
 }
 
 impl AimSums {
@@ -153,6 +228,8 @@ impl AimSums {
         self.grad_cos += cosine(grad, dir);
         self.action_cos += cosine(action, dir);
         self.grad_norm += norm(grad);
+        let beyond = action.iter().filter(|a| a.abs() > SATURATED).count();
+        self.saturated += beyond as f64 / action.len().max(1) as f64;
     }
 
     fn mean(self) -> Aim {
@@ -162,6 +239,7 @@ impl AimSums {
             grad_cos: self.grad_cos / n,
             action_cos: self.action_cos / n,
             grad_norm: self.grad_norm / n,
+            saturated: self.saturated / n,
         }
     }
 }
@@ -182,4 +260,21 @@ pub fn cosine(x: &[f32], dir: &[f32; 2]) -> f64 {
         .map(|(&a, &b)| f64::from(a) * f64::from(b))
         .sum();
     dot / n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn saturation_counts_components_at_the_tanh_bound() {
+        let mut s = AimSums::default();
+        s.add(&[1.0, 0.0], &[0.995, -0.5], &[1.0, 0.0]);
+        s.add(&[0.0, 2.0], &[-1.0, -0.999], &[0.0, 1.0]);
+        s.add(&[1.0, 1.0], &[0.98, 0.0], &[1.0, 0.0]);
+        let m = s.mean();
+        assert_eq!(m.rows, 3);
+        assert!((m.saturated - 1.5 / 3.0).abs() < 1e-12, "{m:?}");
+        assert!((m.grad_norm - (1.0 + 2.0 + 2f64.sqrt()) / 3.0).abs() < 1e-6);
+    }
 }

@@ -1,12 +1,14 @@
-//! `critic_aim`: the direction to each agent's nearest landmark, and the cosines measured with a
-//! critic whose gradient is known (Q = s·(a_x + 10) on the ReLUs' linear side, so ∂Q/∂a = (s, 0)).
+//! `critic_aim`: the direction to each agent's nearest landmark (navigation) or of its scripted
+//! action (pushball), and the cosines measured with a critic whose gradient is known (Q = s·(a_x + 10) on the ReLUs' linear side, so ∂Q/∂a = (s, 0)).
 
-use atoc_actor::critic_aim::{AT_LANDMARK, cosine, critic_aim, nearest_landmark_directions};
+use atoc_actor::critic_aim::{
+    AT_LANDMARK, Towards, cosine, critic_aim, nearest_landmark_directions, scripted_directions,
+};
 use atoc_actor::{ActorSettings, TeamPolicy};
 use atoc_model::burn::module::Param;
 use atoc_model::burn::tensor::{Device, Tensor, TensorData};
 use atoc_model::{Method, ModelConfig, TeamNets};
-use atoc_world::{Entity, ScenarioConfig, VecWorld};
+use atoc_world::{Entity, ScenarioConfig, VecWorld, scripted};
 
 fn scenario(blind: usize) -> ScenarioConfig {
     let mut s = ScenarioConfig::navigation(8, 8);
@@ -146,18 +148,35 @@ fn the_aim_follows_the_critics_gradient_by_class_of_agent() {
     assert_eq!(none_blind.blind.rows, 0);
 }
 
+/// Outside navigation the reference is the scripted ceiling's move: every agent whose scripted
+/// action is not zero is measured, against that action's direction.
 #[test]
-fn the_aim_needs_landmarks() {
-    let s = ScenarioConfig::pushball(4);
+fn pushball_aims_at_the_scripted_action() {
+    let mut s = ScenarioConfig::pushball(4);
+    if let ScenarioConfig::Pushball(c) = &mut s {
+        c.episode_len = 6;
+    }
+    let w = VecWorld::new(&s, 2, 7).unwrap();
+    for env in 0..2 {
+        let script = &scripted::env_actions(w.env(env))[0];
+        let dirs = scripted_directions(&w, env);
+        assert_eq!(dirs.len(), 4);
+        for (a, d) in script.chunks_exact(2).zip(&dirs) {
+            let u = d.expect("agents start off the target: the script moves every one");
+            assert!((u[0].hypot(u[1]) - 1.0).abs() < 1e-5, "{u:?}");
+            assert!((cosine(a, &u) - 1.0).abs() < 1e-5, "{a:?} {u:?}");
+        }
+    }
     let dev = atoc_model::cpu_device().autodiff();
-    let e = critic_aim(
-        &s,
-        vec![policy(&scenario(0), 1.0)],
-        ActorSettings::default(),
-        1,
-        5,
-        dev,
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("navigation"), "{e}");
+    let aim = |sign| {
+        let settings = ActorSettings::default();
+        critic_aim(&s, vec![policy(&s, sign)], settings, 2, 5, dev.clone()).unwrap()
+    };
+    let (up, down) = (aim(1.0), aim(-1.0));
+    assert_eq!(up.towards, Towards::ScriptedAction);
+    // 2 games of 6 steps, 4 agents, none blind.
+    assert_eq!((up.sighted.rows, up.blind.rows), (2 * 6 * 4, 0));
+    assert!((up.sighted.grad_norm - 1.0).abs() < 1e-6);
+    assert!((up.sighted.grad_cos + down.sighted.grad_cos).abs() < 1e-9);
+    assert!(up.sighted.grad_cos != 0.0 && up.sighted.grad_cos.abs() <= 1.0);
 }

@@ -53,10 +53,11 @@ pub struct EvalArgs {
     /// and the messages' spread within groups (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub channel_use: bool,
-    /// Also measure where the trained critic points each agent (navigation): the cosine of
-    /// ∂Q_i/∂a_i and of the action with the direction to the agent's nearest landmark, for the
-    /// sighted and the blind agents apart. A blind agent learns to head for a landmark only
-    /// if its critic's gradient points there (docs/results.md, "When communication is needed").
+    /// Also measure where the trained critic points each agent: the cosine of ∂Q_i/∂a_i and of
+    /// the action with the direction to the agent's nearest landmark (navigation; sighted and
+    /// blind agents apart) or with the scripted ceiling's action (pushball, predator–prey's
+    /// first team). An agent learns a move only if its critic's gradient points along it
+    /// (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub critic_aim: bool,
     /// Also run the relay probe (navigation): fresh networks of the policy's sizes are trained

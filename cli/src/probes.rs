@@ -8,7 +8,7 @@ use anyhow::Result;
 use burn::tensor::Device;
 
 use atoc_actor::TeamPolicy;
-use atoc_actor::critic_aim::Aim;
+use atoc_actor::critic_aim::{Aim, Towards};
 use atoc_actor::relay_probe::{Cosines, Fit, ProbeBudget, Taught};
 use atoc_cli::config::RunConfig;
 
@@ -70,21 +70,34 @@ pub fn critic_aim(
         a.eval_seed,
         dev.clone(),
     )?;
+    let towards = aim.towards.describe();
+    match aim.towards {
+        Towards::NearestLandmark => println!(
+            "critic aim (first team; towards {towards}; agent-steps farther than {} from a landmark):",
+            atoc_actor::critic_aim::AT_LANDMARK
+        ),
+        Towards::ScriptedAction => println!(
+            "critic aim (first team; towards {towards}, the ceiling's move for the same state):"
+        ),
+    }
     println!(
-        "critic aim (first team; agent-steps farther than {} from a landmark):",
-        atoc_actor::critic_aim::AT_LANDMARK
-    );
-    println!(
-        "  {:<8} {:>8} {:>16} {:>16} {:>12}",
-        "agents", "steps", "cos(dQ/da, to)", "cos(a, to)", "|dQ/da|"
+        "  {:<8} {:>8} {:>16} {:>16} {:>12} {:>10}",
+        "agents", "steps", "cos(dQ/da, to)", "cos(a, to)", "|dQ/da|", "saturated"
     );
     let row = |name: &str, x: &Aim| {
         println!(
-            "  {name:<8} {:>8} {:>16.4} {:>16.4} {:>12.4}",
-            x.rows, x.grad_cos, x.action_cos, x.grad_norm
+            "  {name:<8} {:>8} {:>16.4} {:>16.4} {:>12.4} {:>9.1}%",
+            x.rows,
+            x.grad_cos,
+            x.action_cos,
+            x.grad_norm,
+            100.0 * x.saturated
         )
     };
-    row("sighted", &aim.sighted);
+    row(
+        if aim.blind.rows > 0 { "sighted" } else { "all" },
+        &aim.sighted,
+    );
     if aim.blind.rows > 0 {
         row("blind", &aim.blind);
     }
@@ -94,9 +107,11 @@ pub fn critic_aim(
             "grad_cos": x.grad_cos,
             "action_cos": x.action_cos,
             "grad_norm": x.grad_norm,
+            "saturated": x.saturated,
         })
     };
     Ok(serde_json::json!({
+        "towards": towards,
         "at_landmark": atoc_actor::critic_aim::AT_LANDMARK,
         "sighted": json(&aim.sighted),
         "blind": json(&aim.blind),

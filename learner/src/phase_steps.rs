@@ -41,6 +41,8 @@ pub(crate) struct Learners<'a> {
     pub actor: &'a mut ActorNet,
     pub opt_actor: &'a mut ModuleOptimizer,
     pub lr_actor: f64,
+    /// The actor step's pre-activation penalty (`Hyper::action_reg`; 0: none).
+    pub action_reg: f64,
 }
 
 impl Learners<'_> {
@@ -51,7 +53,7 @@ impl Learners<'_> {
     /// the other's single-threaded stretches (element-wise ops, autodiff bookkeeping) with matmul
     /// work.
     pub fn per_phase_overlapped(&mut self, phases: &[Phase]) -> Vec<StepLosses> {
-        let (lr_c, lr_a) = (self.lr_critic, self.lr_actor);
+        let (lr_c, lr_a, reg) = (self.lr_critic, self.lr_actor, self.action_reg);
         let Self {
             critic,
             opt_critic,
@@ -67,7 +69,7 @@ impl Learners<'_> {
                 None => critic_step(critic, opt_critic, lr_c, std::slice::from_ref(p)),
                 Some((prev, critic_after_prev, (c, q))) => {
                     let (a, result) = rayon::join(
-                        || actor_step(actor, opt_actor, lr_a, &critic_after_prev, prev),
+                        || actor_step(actor, opt_actor, (lr_a, reg), &critic_after_prev, prev),
                         || critic_step(critic, opt_critic, lr_c, std::slice::from_ref(p)),
                     );
                     out.push(StepLosses {
@@ -84,7 +86,7 @@ impl Learners<'_> {
             out.push(StepLosses {
                 critic: c,
                 q_mean: q,
-                actor: actor_step(actor, opt_actor, lr_a, &critic_after_last, last),
+                actor: actor_step(actor, opt_actor, (lr_a, reg), &critic_after_last, last),
             });
         }
         out
@@ -102,7 +104,7 @@ impl Learners<'_> {
         let a = actor_step_rows(
             self.actor,
             self.opt_actor,
-            self.lr_actor,
+            (self.lr_actor, self.action_reg),
             &critic_now,
             phases,
         );
@@ -112,15 +114,6 @@ impl Learners<'_> {
             actor: a,
         })
     }
-}
-
-/// The sum of `f` over phases (a graph node per phase, one sum).
-fn sum_over(phases: &[Phase], f: impl Fn(&Phase) -> Tensor<1>) -> Tensor<1> {
-    phases
-        .iter()
-        .map(f)
-        .reduce(|a, b| a + b)
-        .expect("at least one phase")
 }
 
 /// One critic Adam step on the mean squared TD error over the rows of `phases`; returns (loss,
@@ -163,42 +156,72 @@ fn critic_step(
 }
 
 /// One actor Adam step maximising `Q(o, μ(o))` on one phase: the policy gradient through μ_II,
-/// the channel and μ_I of every group member; returns the loss. The critic enters as a frozen
-/// copy: its weight gradients would be thrown away, and skipping them saves about a tenth of an
-/// update's multiply-adds.
+/// the channel and μ_I of every group member; returns the loss (the penalty of
+/// [`penalised`] included). The critic enters as a frozen copy: its weight gradients would be
+/// thrown away, and skipping them saves about a tenth of an update's multiply-adds.
 fn actor_step(
     actor: &mut ActorNet,
     opt: &mut ModuleOptimizer,
-    lr: f64,
+    (lr, reg): (f64, f64),
     critic: &Critic,
     p: &Phase,
 ) -> f64 {
-    let a = actor.act(p.obs.clone(), &p.plan);
-    let loss = critic
+    let (a, penalty) = penalised(actor, p, reg);
+    let q = critic
         .clone()
         .no_grad()
-        .q_with(p.obs.clone(), a, p.nb_actor.clone())
-        .mean()
-        .neg();
+        .q_with(p.obs.clone(), a, p.nb_actor.clone());
+    let loss = match penalty {
+        None => q.mean().neg(),
+        Some(z2) => q.mean().neg() + z2.mean().mul_scalar(reg as f32),
+    };
     apply(actor, opt, lr, loss)
 }
 
 /// `actor_step` on the rows of several phases at once: the mean of `Q(o, μ(o))` over all of
-/// them, each row through its own phase's plan.
+/// them, each row through its own phase's plan, and the penalty's mean over the same rows.
 fn actor_step_rows(
     actor: &mut ActorNet,
     opt: &mut ModuleOptimizer,
-    lr: f64,
+    (lr, reg): (f64, f64),
     critic: &Critic,
     phases: &[Phase],
 ) -> f64 {
     let rows: usize = phases.iter().map(Phase::rows).sum();
     let frozen = critic.clone().no_grad();
-    let q_sum = sum_over(phases, |p| {
-        let a = actor.act(p.obs.clone(), &p.plan);
-        frozen.q_with(p.obs.clone(), a, p.nb_actor.clone()).sum()
-    });
-    apply(actor, opt, lr, q_sum.div_scalar(rows as f32).neg())
+    let acted: Vec<_> = phases.iter().map(|p| penalised(actor, p, reg)).collect();
+    let q_sum = phases
+        .iter()
+        .zip(&acted)
+        .map(|(p, (a, _))| {
+            frozen
+                .q_with(p.obs.clone(), a.clone(), p.nb_actor.clone())
+                .sum()
+        })
+        .reduce(|a, b| a + b)
+        .expect("at least one phase");
+    let mut loss = q_sum.div_scalar(rows as f32).neg();
+    if reg > 0.0 {
+        let act_dim = actor.policy.l3.weight.dims()[1];
+        let z2_sum = acted
+            .into_iter()
+            .filter_map(|(_, z2)| z2.map(|z2| z2.sum()))
+            .reduce(|a, b| a + b)
+            .expect("at least one phase");
+        loss = loss + z2_sum.mul_scalar((reg / (rows * act_dim) as f64) as f32);
+    }
+    apply(actor, opt, lr, loss)
+}
+
+/// The phase's actions `tanh(z)` and, for a penalty `reg > 0`, `z²` (`[rows, act]`). Without a
+/// penalty the actions come from `act` itself, the arithmetic of every run before the penalty.
+fn penalised(actor: &ActorNet, p: &Phase, reg: f64) -> (Tensor<2>, Option<Tensor<2>>) {
+    if reg > 0.0 {
+        let z = actor.act_pre(p.obs.clone(), &p.plan);
+        (burn::tensor::activation::tanh(z.clone()), Some(z.square()))
+    } else {
+        (actor.act(p.obs.clone(), &p.plan), None)
+    }
 }
 
 fn apply(actor: &mut ActorNet, opt: &mut ModuleOptimizer, lr: f64, loss: Tensor<1>) -> f64 {

@@ -54,6 +54,20 @@ pub struct Hyper {
     pub attention_passes: u32,
     /// `"joint"` (default) or `"sequential"` (Algorithm 1 as written).
     pub phase_update: PhaseUpdate,
+    /// Weight of the actor's pre-activation penalty: the actor step minimises
+    /// `−mean Q + action_reg · mean(z²)`, z the policy's output before its tanh (MADDPG's
+    /// reference code does the same with 1e-3). Without it an actor can drive z far past the
+    /// tanh's knee, where `1 − tanh²(z)` passes none of the critic's gradient: the small-preset
+    /// predator–prey baselines ended with every action component at ±1, running from the prey
+    /// while their critics pointed at it (docs/results.md, "Saturated actors"). Default 1e-3; a
+    /// config written before the field existed (without it) means 0, the arithmetic it trained with.
+    #[serde(default = "no_action_reg")]
+    pub action_reg: f64,
+}
+
+/// `action_reg` of a config that predates it.
+fn no_action_reg() -> f64 {
+    0.0
 }
 
 impl Default for Hyper {
@@ -68,6 +82,7 @@ impl Default for Hyper {
             attention_labels: AttentionLabels::default(),
             attention_passes: 1,
             phase_update: PhaseUpdate::default(),
+            action_reg: 1e-3,
         }
     }
 }
@@ -170,6 +185,7 @@ impl TeamTrainer {
             actor: &mut self.actor,
             opt_actor: &mut self.opt_actor,
             lr_actor: self.hyper.lr_actor,
+            action_reg: self.hyper.action_reg,
         };
         let steps = match self.hyper.phase_update {
             PhaseUpdate::Sequential => learners.per_phase_overlapped(&phases),
@@ -425,6 +441,47 @@ mod tests {
             phase_update: PhaseUpdate::Joint,
             ..Hyper::default()
         }
+    }
+
+    /// An actor driven deep into its tanh's saturation (z ≈ ±8, where `1 − tanh²` passes ~1e-6
+    /// of the critic's gradient) is pulled back by the action penalty, and the actor loss it
+    /// reports carries the penalty.
+    #[test]
+    fn the_action_penalty_pulls_a_saturated_actor_back() {
+        let steps: Vec<JointStep> = (0..6).map(|i| step(i as f32)).collect();
+        let refs: Vec<&JointStep> = steps.iter().collect();
+        let obs: Vec<f32> = steps.iter().flat_map(|s| s.obs.iter().copied()).collect();
+        let mean_abs_z = |t: &TeamTrainer| {
+            let o = tensor2(&obs, obs.len() / OBS, OBS, &t.dev);
+            let z = atoc_model::to_vec(t.online().actor.act_pre(o, &CommPlan::none()));
+            z.iter().map(|v| f64::from(v.abs())).sum::<f64>() / z.len() as f64
+        };
+        let run = |action_reg: f64| {
+            let hyper = Hyper {
+                lr_actor: 1e-2,
+                action_reg,
+                ..Hyper::default()
+            };
+            let mut t = trainer_with(CriticKind::Local, Method::Ddpg, hyper);
+            let bias = Tensor::<1>::from_floats([8.0, -8.0], &t.ad);
+            t.actor.policy.l3.bias = Some(burn::module::Param::from_tensor(bias));
+            let b = split(&refs, Method::Ddpg, N, OBS, 2, 0);
+            let before = mean_abs_z(&t);
+            let first = t.update(&b);
+            for _ in 0..100 {
+                t.update(&b);
+            }
+            (before, mean_abs_z(&t), first.actor_loss)
+        };
+        let (before, after, loss) = run(0.1);
+        assert!(
+            before > 7.5,
+            "the actor starts saturated: mean |z| {before}"
+        );
+        assert!(after < before - 0.5, "mean |z| {before} -> {after}");
+        // The first update's loss: −mean Q, plus 0.1 · mean z² (≈ 6.4) with the penalty.
+        let (_, _, plain) = run(0.0);
+        assert!(loss - plain > 5.0, "{loss} vs {plain}");
     }
 
     #[test]

@@ -87,7 +87,13 @@ fn train_all() -> u64 {
     let mut h = 0xcbf2_9ce4_8422_2325;
     for method in Method::ALL {
         let mut rng = StdRng::seed_from_u64(5);
-        let mut t = TeamTrainer::new("agents", method, cfg(), Hyper::default(), 9, &dev);
+        // The recorded run predates the action penalty: this pins the arithmetic every committed
+        // run trained with (the penalty has its own test in trainer.rs).
+        let hyper = Hyper {
+            action_reg: 0.0,
+            ..Hyper::default()
+        };
+        let mut t = TeamTrainer::new("agents", method, cfg(), hyper, 9, &dev);
         for _ in 0..UPDATES {
             let sample = steps(&mut rng, 4);
             let refs: Vec<&JointStep> = sample.iter().collect();

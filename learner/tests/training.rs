@@ -108,8 +108,6 @@ fn repeated_updates_fit_the_critic_for_every_method() {
     }
 }
 
-/// `k` initiator thoughts whose first unit decides whether communication helped: ΔQ > 0 (of
-/// random size) where it is 1, ΔQ < 0 where it is 0; the other units are noise.
 /// ATOC with the relative channel trains through the learner's update: the channel's offset
 /// inputs receive gradient (their weights move) and the critic fits as with the paper's input.
 #[test]

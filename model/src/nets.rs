@@ -249,17 +249,27 @@ impl ActorNet {
 
     /// `a = μ_II(h, h̃)`, `[B, act]`.
     pub fn policy(&self, h: Tensor<2>, h_tilde: Tensor<2>) -> Tensor<2> {
+        tanh(self.policy_pre(h, h_tilde))
+    }
+
+    /// μ_II's output before its tanh, `[B, act]`: what the learner's action penalty reads.
+    pub fn policy_pre(&self, h: Tensor<2>, h_tilde: Tensor<2>) -> Tensor<2> {
         let x = Tensor::cat(vec![h, h_tilde], 1);
         let x = linear_relu(&self.policy.l1, x);
         let x = linear_relu(&self.policy.l2, x);
-        tanh(self.policy.l3.forward(x))
+        self.policy.l3.forward(x)
     }
 
     /// Thoughts, channel and policy in one call (noise-free actions).
     pub fn act(&self, obs: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
+        tanh(self.act_pre(obs, plan))
+    }
+
+    /// [`Self::act`] before the policy's tanh.
+    pub fn act_pre(&self, obs: Tensor<2>, plan: &CommPlan) -> Tensor<2> {
         let h = self.thoughts(obs.clone());
         let h_tilde = self.integrate_from(&obs, h.clone(), plan);
-        self.policy(h, h_tilde)
+        self.policy_pre(h, h_tilde)
     }
 }
 
