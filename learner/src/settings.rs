@@ -87,6 +87,13 @@ impl LearnerSettings {
         positive("lr_critic", h.lr_critic, "must be finite and > 0")?;
         positive("lr_attention", h.lr_attention, "must be finite and > 0")?;
         positive("adam_epsilon", h.adam_epsilon, "must be finite and > 0")?;
+        if !(h.action_reg.is_finite() && h.action_reg >= 0.0) {
+            return Err(SettingsError {
+                field: "action_reg",
+                value: h.action_reg.to_string(),
+                allowed: "must be finite and >= 0 (0: no penalty)",
+            });
+        }
         if !(0.0..=1.0).contains(&h.gamma) {
             return Err(SettingsError {
                 field: "gamma",
@@ -180,5 +187,12 @@ mod tests {
             ..Default::default()
         };
         assert_eq!(s.validate().unwrap_err().field, "replay_capacity");
+        let mut s = LearnerSettings::default();
+        s.hyper.action_reg = -1e-3;
+        let e = s.validate().unwrap_err();
+        assert_eq!(e.field, "action_reg");
+        assert!(e.to_string().contains(">= 0"), "{e}");
+        s.hyper.action_reg = 0.0;
+        s.validate().unwrap();
     }
 }

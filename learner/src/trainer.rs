@@ -443,6 +443,17 @@ mod tests {
         }
     }
 
+    /// A config written before the penalty existed trains as it did; a new one gets 1e-3.
+    #[test]
+    fn a_config_without_action_reg_means_no_penalty() {
+        let old: Hyper = serde_json::from_str(r#"{"gamma": 0.95}"#).unwrap();
+        assert_eq!((old.action_reg, old.gamma), (0.0, 0.95));
+        assert_eq!(Hyper::default().action_reg, 1e-3);
+        let dumped = serde_json::to_string(&Hyper::default()).unwrap();
+        let back: Hyper = serde_json::from_str(&dumped).unwrap();
+        assert_eq!(back, Hyper::default());
+    }
+
     /// An actor driven deep into its tanh's saturation (z ≈ ±8, where `1 − tanh²` passes ~1e-6
     /// of the critic's gradient) is pulled back by the action penalty, and the actor loss it
     /// reports carries the penalty.
@@ -463,8 +474,10 @@ mod tests {
                 ..Hyper::default()
             };
             let mut t = trainer_with(CriticKind::Local, Method::Ddpg, hyper);
-            let bias = Tensor::<1>::from_floats([8.0, -8.0], &t.ad);
-            t.actor.policy.l3.bias = Some(burn::module::Param::from_tensor(bias));
+            // The same parameter (its id pairs it with the target's twin), given a value of ±8.
+            let bias = t.actor.policy.l3.bias.take().expect("l3 has a bias");
+            let saturating = Tensor::<1>::from_floats([8.0, -8.0], &t.ad).require_grad();
+            t.actor.policy.l3.bias = Some(bias.map(|_| saturating));
             let b = split(&refs, Method::Ddpg, N, OBS, 2, 0);
             let before = mean_abs_z(&t);
             let first = t.update(&b);
