@@ -287,13 +287,27 @@ fn bounds(v: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.05).max(1e-6);
+    // A constant series (DDPG's comm_rate) gets a visible range: a pad of its spread alone would
+    // label every tick with the same rounded value.
+    let pad = if hi - lo > 1e-9 {
+        (hi - lo) * 0.05
+    } else {
+        (lo.abs() * 0.1).max(0.5)
+    };
     (lo - pad, hi + pad)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bounds_pad_a_spread_and_widen_a_constant() {
+        assert_eq!(bounds([0.0, 10.0].into_iter()), (-0.5, 10.5));
+        assert_eq!(bounds([0.0, 0.0].into_iter()), (-0.5, 0.5));
+        assert_eq!(bounds([-20.0].into_iter()), (-22.0, -18.0));
+        assert_eq!(bounds(std::iter::empty()), (0.0, 1.0));
+    }
 
     #[test]
     fn parses_episode_and_interval_lines_and_skips_a_cut_line() {
