@@ -17,7 +17,7 @@
 //! moving critic); if neither probe does, the architecture or the observation lacks what is
 //! needed.
 
-use anyhow::Result;
+use anyhow::{Result, bail};
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
@@ -27,7 +27,7 @@ use rand::{Rng, SeedableRng};
 use atoc_model::{
     ActorNet, ChannelInput, CommPlan, Critic, CriticKind, Group, Method, tensor2, to_vec,
 };
-use atoc_world::ScenarioConfig;
+use atoc_world::{NavigationConfig, ScenarioConfig, VecWorld};
 
 use crate::critic_aim::{cosine, first_blind, nearest_landmark_directions};
 use crate::eval::{shifted, test_rollout};
@@ -102,6 +102,10 @@ pub struct RelayProbe {
     pub critic_from_policy: Option<Fit>,
     /// Share of the held-out agent-steps in a group (0 for DDPG: then channel = cut).
     pub grouped: f64,
+    /// Share of the held-out blind agent-steps (away from a landmark) whose nearest landmark a
+    /// fellow member of one of its groups observes: how often one hop of a perfect channel
+    /// could tell a blind agent where to go (the rest must be guessed or relayed further).
+    pub blind_covered: f64,
 }
 
 /// One team-0 joint step of one game: what the agents observe, the groups the step acted
@@ -112,6 +116,8 @@ struct Sample {
     groups: Vec<Group>,
     dirs: Vec<Option<[f32; 2]>>,
     actions: Vec<f32>,
+    /// Per agent: [`covered`] under the step's groups.
+    covered: Vec<bool>,
 }
 
 /// Runs the probe on navigation: trains on `budget.train_games` games of the seed after the
@@ -173,6 +179,7 @@ pub fn relay_probe(
         critic: local.then(|| taught(Teacher::Critic(&critic))),
         critic_from_policy: local.then(|| probe_from(trained, Teacher::Critic(&critic), false)),
         grouped: grouped_share(&test),
+        blind_covered: covered_share(&test, first_blind),
     })
 }
 
@@ -185,16 +192,23 @@ fn collect(
     seed: u64,
     dev: &Device,
 ) -> Result<Vec<Sample>> {
+    let ScenarioConfig::Navigation(nav) = scenario else {
+        bail!("the relay probe needs navigation");
+    };
     let mut r = test_rollout(scenario, policies, true, settings, games, seed, dev.clone())?;
     let (mut samples, mut done) = (Vec::new(), 0);
     while done < games {
         let dirs: Vec<_> = (0..games)
             .map(|env| nearest_landmark_directions(&r.world, env))
             .collect();
+        let seen: Vec<Sightings> = (0..games)
+            .map(|env| Sightings::of(&r.world, env, nav))
+            .collect();
         let out = r.step(Mode::Eval)?;
         for s in out.steps.into_iter().filter(|s| s.team == 0) {
             samples.push(Sample {
                 dirs: dirs[s.env].clone(),
+                covered: seen[s.env].covered(&s.groups),
                 obs: s.obs,
                 groups: s.groups,
                 actions: s.actions,
@@ -339,6 +353,78 @@ fn cosines<'a>(
     }
 }
 
+/// Which landmarks each agent of one env observes, and which is nearest to it.
+pub struct Sightings {
+    /// Per agent, the landmark indices in its observation (none for a blind agent).
+    pub seen: Vec<Vec<usize>>,
+    /// Per agent, the index of its nearest landmark.
+    pub nearest: Vec<usize>,
+}
+
+impl Sightings {
+    /// As navigation's observation picks them: the `obs_landmarks` nearest within the view
+    /// radius, none for the blind agents.
+    pub fn of(world: &VecWorld, env: usize, nav: &NavigationConfig) -> Self {
+        let w = world.env(env);
+        let (landmarks, agents) = (w.landmark_positions(), w.agent_positions(0));
+        let radius = nav.view_radius.unwrap_or(f32::INFINITY);
+        let first_blind = nav.n_agents - nav.blind_agents;
+        let mut seen = Vec::with_capacity(agents.len());
+        let mut nearest = Vec::with_capacity(agents.len());
+        for (i, p) in agents.iter().enumerate() {
+            let mut by_distance: Vec<(f32, usize)> = landmarks
+                .iter()
+                .enumerate()
+                .map(|(j, l)| ((l - p).norm(), j))
+                .collect();
+            by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+            nearest.push(by_distance.first().map_or(usize::MAX, |e| e.1));
+            let k = if i >= first_blind {
+                0
+            } else {
+                nav.obs_landmarks
+            };
+            seen.push(
+                by_distance
+                    .iter()
+                    .take(k)
+                    .take_while(|e| e.0 <= radius)
+                    .map(|e| e.1)
+                    .collect(),
+            );
+        }
+        Self { seen, nearest }
+    }
+
+    /// Per agent: whether another member of a group it is in observes its nearest landmark.
+    pub fn covered(&self, groups: &[Group]) -> Vec<bool> {
+        let mut out = vec![false; self.nearest.len()];
+        for g in groups {
+            for &i in &g.members {
+                out[i] |= g
+                    .members
+                    .iter()
+                    .any(|&m| m != i && self.seen[m].contains(&self.nearest[i]));
+            }
+        }
+        out
+    }
+}
+
+/// Share of the blind agent-steps with a direction to go that are [`Sightings::covered`].
+fn covered_share(samples: &[Sample], first_blind: usize) -> f64 {
+    let (mut covered, mut total) = (0usize, 0usize);
+    for s in samples {
+        for (i, dir) in s.dirs.iter().enumerate().skip(first_blind) {
+            if dir.is_some() {
+                total += 1;
+                covered += usize::from(s.covered[i]);
+            }
+        }
+    }
+    covered as f64 / total.max(1) as f64
+}
+
 /// Share of the samples' agent-steps that are in some group.
 fn grouped_share(samples: &[Sample]) -> f64 {
     let (mut grouped, mut total) = (0usize, 0usize);
@@ -352,4 +438,48 @@ fn grouped_share(samples: &[Sample]) -> f64 {
         total += member.len();
     }
     grouped as f64 / total.max(1) as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use atoc_world::Entity;
+
+    use super::*;
+
+    /// Agents 0 and 1 see (2 landmarks each), agents 2 and 3 are blind. Agent 2's nearest
+    /// landmark is one agent 0 sees; agent 3's is seen by nobody.
+    #[test]
+    fn a_blind_agent_is_covered_when_a_fellow_member_sees_its_nearest_landmark() {
+        let mut s = ScenarioConfig::navigation(4, 4);
+        let ScenarioConfig::Navigation(nav) = &mut s else {
+            unreachable!()
+        };
+        (nav.blind_agents, nav.obs_landmarks) = (2, 2);
+        let nav = nav.clone();
+        let mut w = VecWorld::new(&s, 1, 3).unwrap();
+        let at = |w: &mut VecWorld, e: Entity, p: [f32; 2]| {
+            w.env_mut(0).place(e, p, [0.0, 0.0]).unwrap();
+        };
+        let lm = [[-0.8, -0.8], [-0.6, -0.8], [0.8, 0.8], [0.6, 0.9]];
+        for (j, p) in lm.into_iter().enumerate() {
+            at(&mut w, Entity::Landmark(j), p);
+        }
+        let agents = [[-0.75, -0.6], [0.0, 0.0], [-0.5, -0.5], [0.7, 0.6]];
+        for (i, p) in agents.into_iter().enumerate() {
+            at(&mut w, Entity::Agent { team: 0, index: i }, p);
+        }
+        let seen = Sightings::of(&w, 0, &nav);
+        assert_eq!(seen.seen[0], vec![0, 1]);
+        assert!(seen.seen[2].is_empty() && seen.seen[3].is_empty(), "blind");
+        assert_eq!((seen.nearest[2], seen.nearest[3]), (1, 2));
+        let g = |m: Vec<usize>| Group::from_members(m);
+        // Agent 0 (sees landmarks 0 and 1) with 2 and 3: only 2's nearest is among them.
+        assert_eq!(
+            seen.covered(&[g(vec![0, 2, 3])]),
+            vec![false, false, true, false]
+        );
+        // Without a group nobody is covered; an agent never covers itself.
+        assert_eq!(seen.covered(&[]), vec![false; 4]);
+        assert_eq!(seen.covered(&[g(vec![0])]), vec![false; 4]);
+    }
 }

@@ -728,4 +728,29 @@ mod tests {
         let e = format!("{:#}", run(probe_args(&pp)).unwrap_err());
         assert!(e.contains("navigation"), "{e}");
     }
+
+    /// `--critic-aim` outside navigation aims at the scripted move (predators: the chase) and
+    /// writes the saturated share beside the cosines.
+    #[test]
+    fn critic_aim_on_predator_prey_aims_at_the_scripted_chase() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (run_dir, json) = (tmp.path().join("pp"), tmp.path().join("aim.json"));
+        write_run(&run_dir, &config(Method::Ddpg, 3));
+        let mut a = args(&run_dir, &[], &json);
+        (a.paired, a.critic_aim) = (false, true);
+        run(a).unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let aim = &t["critic_aim"];
+        assert_eq!(aim["towards"], "the scripted action", "{aim}");
+        // 2 games of 6 steps, 3 predators (the first team), none blind.
+        assert_eq!(aim["sighted"]["rows"], 2 * 6 * 3, "{aim}");
+        assert_eq!(aim["blind"]["rows"], 0, "{aim}");
+        let saturated = aim["sighted"]["saturated"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&saturated), "{aim}");
+        assert!(
+            aim["sighted"]["grad_cos"].as_f64().unwrap().abs() <= 1.0,
+            "{aim}"
+        );
+    }
 }

@@ -144,11 +144,13 @@ pub fn relay_probe(
     )?;
     println!(
         "relay probe (first team; trained on {} games, {} Adam steps; {:.0} % of test agent-steps \
-         in a group): mean cos(output, to nearest landmark), on the test games and on the \
-         probe's own training games",
+         in a group; {:.0} % of blind ones with their nearest landmark seen by a fellow member): \
+         mean cos(output, to nearest landmark), on the test games and on the probe's own \
+         training games",
         budget.train_games,
         budget.steps,
-        100.0 * p.grouped
+        100.0 * p.grouped,
+        100.0 * p.blind_covered
     );
     println!(
         "  {:<36} {:>10} {:>10} {:>12} {:>12}",
@@ -190,6 +192,7 @@ pub fn relay_probe(
         "lr": budget.lr,
         "channel_input": budget.channel_input.unwrap_or(policy_input),
         "grouped": p.grouped,
+        "blind_covered": p.blind_covered,
         "policy": json(&p.policy),
         "supervised": taught(&p.supervised),
         "critic": p.critic.as_ref().map(taught),
