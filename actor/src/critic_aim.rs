@@ -15,7 +15,7 @@
 //! task from. Agents within [`AT_LANDMARK`] of a landmark, and agents whose scripted action is
 //! below [`MIN_SCRIPTED`] (a pusher easing off at the target), are left out (no direction to go).
 
-use anyhow::{Result, bail};
+use anyhow::Result;
 use burn::tensor::Device;
 
 use atoc_model::{tensor2, to_vec};
@@ -157,15 +157,6 @@ fn action_gradients(
         stacked_neighbourhood(&slots, rows / steps.len(), k).input(obs.clone(), act.clone())
     });
     (to_vec(policy.nets.critic.action_gradient(obs, act, nb)), ad)
-}
-
-/// The index of navigation's first blind agent (the agents from it on observe no landmark),
-/// or an error saying that `what` needs navigation.
-pub(crate) fn first_blind(scenario: &ScenarioConfig, what: &str) -> Result<usize> {
-    let ScenarioConfig::Navigation(nav) = scenario else {
-        bail!("{what}: it needs navigation, not {}", scenario.name());
-    };
-    Ok(nav.n_agents - nav.blind_agents)
 }
 
 /// Per agent of the first team in `env`, the unit vector `towards` its reference, or `None`

@@ -29,7 +29,7 @@ use atoc_model::{
 };
 use atoc_world::{NavigationConfig, ScenarioConfig, VecWorld};
 
-use crate::critic_aim::{cosine, first_blind, nearest_landmark_directions};
+use crate::critic_aim::{cosine, nearest_landmark_directions};
 use crate::eval::{shifted, test_rollout};
 use crate::rollout::{Mode, TeamPolicy};
 use crate::settings::ActorSettings;
@@ -132,7 +132,14 @@ pub fn relay_probe(
     budget: ProbeBudget,
     dev: Device,
 ) -> Result<RelayProbe> {
-    let first_blind = first_blind(scenario, "the relay probe learns directions to landmarks")?;
+    let ScenarioConfig::Navigation(nav) = scenario else {
+        bail!(
+            "the relay probe learns directions to landmarks: it needs navigation, not {}",
+            scenario.name()
+        );
+    };
+    // The agents from this index on observe no landmark.
+    let first_blind = nav.n_agents - nav.blind_agents;
     let (template, method, critic, trained) = {
         let mut p = policies()?;
         let first = p.swap_remove(0);
@@ -151,7 +158,10 @@ pub fn relay_probe(
         budget.batch >= 1 && budget.train_games >= 1,
         "the probe needs games and a batch"
     );
-    let gather = |games, seed| collect(scenario, policies()?, settings.clone(), games, seed, &dev);
+    let gather = |games, seed| {
+        let policies = policies()?;
+        collect(scenario, nav, policies, settings.clone(), games, seed, &dev)
+    };
     let train = gather(budget.train_games, seed + episodes as u64)?;
     let test = gather(episodes, seed)?;
     let probe_from = |start: ActorNet, teacher: Teacher, cut: bool| -> Fit {
@@ -183,18 +193,17 @@ pub fn relay_probe(
     })
 }
 
-/// Every team-0 joint step of `games` test games of `seed`, played by `policies`.
+/// Every team-0 joint step of `games` test games of `seed` (navigation `nav`), played by
+/// `policies`.
 fn collect(
     scenario: &ScenarioConfig,
+    nav: &NavigationConfig,
     policies: Vec<TeamPolicy>,
     settings: ActorSettings,
     games: usize,
     seed: u64,
     dev: &Device,
 ) -> Result<Vec<Sample>> {
-    let ScenarioConfig::Navigation(nav) = scenario else {
-        bail!("the relay probe needs navigation");
-    };
     let mut r = test_rollout(scenario, policies, true, settings, games, seed, dev.clone())?;
     let (mut samples, mut done) = (Vec::new(), 0);
     while done < games {
