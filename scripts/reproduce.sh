@@ -66,7 +66,7 @@ for m in $methods; do
   case "$m" in atoc|ddpg|commnet|bicnet) ;; *) echo "unknown method '$m' in --methods" >&2; exit 2 ;; esac
 done
 [ -x "$atoc" ] || { echo "no atoc binary at '$atoc' (cargo build --release, or --atoc BIN)" >&2; exit 2; }
-[ -n "$out" ] || out="runs/reproduce$([ "$preset" = small ] && echo -small)"
+if [ -z "$out" ]; then out=runs/reproduce; [ "$preset" = small ] && out=runs/reproduce-small; fi
 root="$out/$scenario"
 if [ -n "$from_results" ]; then
   [ -z "$results" ] || { echo "--from-results and --results do not go together" >&2; exit 2; }

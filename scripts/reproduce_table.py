@@ -198,15 +198,19 @@ def main():
     if a.scenario == "predator_prey":
         lines += cross_table(ev, methods, result)
         lines += cross_paired_table(ev, methods, result)
+        floors = floor_rows(ev)
+        lines += [
+            "## Floors and ceiling (both teams play the same policy)",
+            "",
+        ] + means_table(floors, metric_names(t for _, t in floors)) + [""]
+        result["floors"] = {n: t for n, t in floors if t}
     else:
         rows = []
         for m in methods:
             rows.append((LABEL[m], ev(m)))
             if m == "atoc":
                 rows.append(("ATOC w/o comm (same network)", ev("atoc-nocomm")))
-        rows += [("untrained", ev("untrained")), ("random", ev("random")), ("stay still", ev("still"))]
-        if ev("scripted"):
-            rows.append(("scripted (ceiling)", ev("scripted")))
+        rows += floor_rows(ev)
         metrics = metric_names(t for _, t in rows)
         lines += ["## Test games", ""] + means_table(rows, metrics) + [""]
         pairs = [("ATOC − ATOC w/o comm", ev("atoc-paired"))]
@@ -234,6 +238,14 @@ def main():
         lines += [f"![learning curves of every method]({a.scenario}-curves.png)", ""]
     pathlib.Path(a.out).write_text("\n".join(lines))
     pathlib.Path(a.out).with_suffix(".json").write_text(json.dumps(result, indent=1))
+
+
+def floor_rows(ev):
+    """The untrained, random and still floors and, where it was evaluated, the scripted ceiling."""
+    rows = [("untrained", ev("untrained")), ("random", ev("random")), ("stay still", ev("still"))]
+    if ev("scripted"):
+        rows.append(("scripted (ceiling)", ev("scripted")))
+    return rows
 
 
 def cross_table(ev, methods, result):
