@@ -195,7 +195,7 @@ impl RunConfig {
 /// Flags shared by the commands that read a run config.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct ConfigArgs {
-    /// TOML run config (see `atoc train --print-config` for every field and its default).
+    /// TOML run config (see `atoc print-config` for every field and its default).
     #[arg(long, short = 'c')]
     pub config: Option<PathBuf>,
     /// Start from a preset.

@@ -11,7 +11,7 @@ pub use crate::check::{ConfigError, MAX_AGENTS, MAX_OBSERVED};
 pub use crate::navigation::NavigationConfig;
 pub use crate::physics::PhysicsConfig;
 pub use crate::predator_prey::PredatorPreyConfig;
-pub use crate::pushball::PushballConfig;
+pub use crate::pushball::{PushballConfig, PushballReward};
 use crate::scenario::Scenario;
 
 /// One of the paper's three scenarios with its parameters.

@@ -66,7 +66,7 @@ mod world;
 
 pub use config::{
     ConfigError, NavigationConfig, PhysicsConfig, PredatorPreyConfig, PushballConfig,
-    ScenarioConfig,
+    PushballReward, ScenarioConfig,
 };
 pub use nalgebra::Vector2;
 pub use scene::{Disc, Scene, SceneTeam};

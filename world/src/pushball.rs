@@ -27,8 +27,9 @@ const D_SUM: usize = 1;
 /// nearest other agents within `obs_radius` (nearest first) `[dx, dy, dvx, dvy]`; missing
 /// entries are zeros. The observable field is those observed agents.
 ///
-/// Reward (every agent, after each step): `-d`, the ball centre's distance to the origin.
-/// Agents also collide with each other. Metrics: `score`, `final_distance`.
+/// Reward (every agent, after each step): `-d`, the ball centre's distance to the origin (the
+/// paper's), or with `reward = "approach"` the ball's speed towards the origin. Agents also
+/// collide with each other. Metrics: `score`, `final_distance`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PushballConfig {
@@ -61,8 +62,24 @@ pub struct PushballConfig {
     pub obs_radius: f32,
     /// Steps per episode, 100.
     pub episode_len: usize,
+    /// What every agent is rewarded with; the paper's `distance` by default.
+    pub reward: PushballReward,
     /// MPE integration constants.
     pub physics: PhysicsConfig,
+}
+
+/// The shared pushball reward.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushballReward {
+    /// `-d`, the ball's distance to the origin: the paper's.
+    #[default]
+    Distance,
+    /// `-ḋ = -(v_ball · p_ball) / d`, the ball's speed towards the origin (0 at the origin): a
+    /// departure from the paper for the experiment of docs/results.md, "Why pushball does not
+    /// learn". The step's push shows in its own reward, and Q carries no large action-blind
+    /// offset (under `-d` it is ≈ -d/(1-γ) ≈ -50, which one agent's push barely changes).
+    Approach,
 }
 
 impl Default for PushballConfig {
@@ -81,6 +98,7 @@ impl Default for PushballConfig {
             obs_agents: 10,
             obs_radius: 1.0,
             episode_len: 100,
+            reward: PushballReward::Distance,
             physics: PhysicsConfig::default(),
         }
     }
@@ -111,6 +129,16 @@ impl PushballConfig {
         c.non_negative("obs_radius", self.obs_radius)?;
         c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
         self.physics.validate("pushball")
+    }
+
+    /// The shared reward for a ball at `pos` moving at `vel`.
+    fn reward_at(&self, pos: V2, vel: V2) -> f32 {
+        let d = pos.norm();
+        match self.reward {
+            PushballReward::Distance => -d,
+            PushballReward::Approach if d > 0.0 => -vel.dot(&pos) / d,
+            PushballReward::Approach => 0.0,
+        }
     }
 
     /// Observation size: own vel + pos, ball rel pos + vel, then the observed agents.
@@ -217,7 +245,7 @@ impl Scenario for PushballConfig {
             }
             out.fields[0].set(i, found);
         }
-        out.rewards[0].fill(-pb.norm());
+        out.rewards[0].fill(self.reward_at(pb, vb));
     }
 
     fn tally_step(&self, state: &State, tally: &mut Tally) {

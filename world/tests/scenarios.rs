@@ -4,7 +4,8 @@ mod common;
 
 use atoc_world::predator_prey::boundary_penalty;
 use atoc_world::{
-    Entity, NavigationConfig, PredatorPreyConfig, PushballConfig, ScenarioConfig, VecWorld, World,
+    Entity, NavigationConfig, PredatorPreyConfig, PushballConfig, PushballReward, ScenarioConfig,
+    VecWorld, World,
 };
 use common::{agent, metric, park_all, step, step_idle};
 
@@ -322,6 +323,35 @@ fn pushball_score_compares_mean_distance_with_the_start() {
     let s = last.unwrap();
     assert!((metric(&s, "final_distance") - x).abs() < 1e-5);
     assert!((metric(&s, "score") - (1.0 - sum / 3.0 / 2.0)).abs() < 1e-5);
+}
+
+#[test]
+fn pushball_approach_reward_is_the_balls_speed_towards_the_origin() {
+    let start = |reward| {
+        let cfg = ScenarioConfig::Pushball(PushballConfig {
+            n_agents: 1,
+            reward,
+            ..PushballConfig::default()
+        });
+        let mut w = World::new(&cfg, 2, 0).unwrap();
+        w.place(agent(0, 0), [-2.5, -2.5], [0.0, 0.0]).unwrap();
+        w
+    };
+    let mut w = start(PushballReward::Approach);
+    // Towards the origin along x at 1 (0.75 after a step's damping): rewarded +0.75.
+    w.place(Entity::Ball, [2.0, 0.0], [-1.0, 0.0]).unwrap();
+    assert!((step_idle(&mut w).rewards[0][0] - 0.75).abs() < 1e-5);
+    // Straight away from it: -0.75.
+    w.place(Entity::Ball, [0.0, 2.0], [0.0, 1.0]).unwrap();
+    assert!((step_idle(&mut w).rewards[0][0] + 0.75).abs() < 1e-5);
+    // Across its bearing: only the small radial part the step's move adds.
+    w.place(Entity::Ball, [0.0, 2.0], [1.0, 0.0]).unwrap();
+    let radial = -0.75 * 0.075 / (0.075f32.powi(2) + 4.0).sqrt();
+    assert!((step_idle(&mut w).rewards[0][0] - radial).abs() < 1e-5);
+    // The paper's reward for the same ball is its distance.
+    let mut w = start(PushballReward::Distance);
+    w.place(Entity::Ball, [2.0, 0.0], [-1.0, 0.0]).unwrap();
+    assert!((step_idle(&mut w).rewards[0][0] + (2.0 - 0.075)).abs() < 1e-5);
 }
 
 #[test]

@@ -400,6 +400,14 @@ fn same_games_ignores_what_agents_observe_and_nothing_else() {
         _ => unreachable!(),
     };
     assert!(ball.same_games(&narrow));
+    let approach = match &ball {
+        ScenarioConfig::Pushball(c) => ScenarioConfig::Pushball(atoc_world::PushballConfig {
+            reward: atoc_world::PushballReward::Approach,
+            ..c.clone()
+        }),
+        _ => unreachable!(),
+    };
+    assert!(!ball.same_games(&approach), "a different reward");
     for other in [
         nav_cfg(13, 12, None),
         nav_cfg(12, 11, Some(0.3)),
