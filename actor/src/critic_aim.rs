@@ -47,7 +47,8 @@ pub enum Towards {
 impl Towards {
     pub fn of(scenario: &ScenarioConfig) -> Self {
         match scenario {
-            ScenarioConfig::Navigation(_) => Self::NearestLandmark,
+            // The compass's blind agents aim along the bearing, which the script follows.
+            ScenarioConfig::Navigation(c) if !c.compass => Self::NearestLandmark,
             _ => Self::ScriptedAction,
         }
     }

@@ -1,8 +1,10 @@
 //! Cooperative navigation: agents spread over landmarks without colliding. The observation
 //! layout and the reward are documented on [`NavigationConfig`].
 
+use std::f32::consts::TAU;
 use std::ops::Range;
 
+use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
@@ -34,6 +36,13 @@ use crate::view::{self, flag_dims, max_d2, write_flags};
 /// can tell an empty slot from a landmark under it. A blind agent can only learn where the
 /// landmarks are from others, which makes it the task in which communication is necessary: the
 /// reward still counts the distance to the nearest landmark.
+///
+/// With `compass = true` as well (the compass variant) each episode draws a bearing `u`, a unit
+/// vector uniform in angle; the observation gains `[ux, uy]` after the flags, which the scouts
+/// observe and the blind agents see as zeros, and a blind agent's reward is its speed along the
+/// bearing, `v·u`, in place of `-d`. The scouts keep the navigation reward, so nothing they do
+/// gives the bearing away: only a message can. Unlike a landmark's offset, the bearing is the
+/// same in every agent's frame, so a message can pass it on unchanged.
 ///
 /// Reward after each step: `-d` (distance to the nearest landmark, seen or not), minus
 /// `collision_penalty` when the agent touches another agent (`d < r_a + r_b`). Metrics:
@@ -78,6 +87,12 @@ pub struct NavigationConfig {
     /// move towards a landmark it cannot see, which the channel must then teach the actor to
     /// make. false (the default) keeps the paper's observation.
     pub privileged_critic: bool,
+    /// The compass variant (needs `blind_agents >= 1`): blind agents are rewarded for their
+    /// speed along a bearing drawn each episode that only the scouts observe (2 floats after the
+    /// flags; zeros for the blind agents; with `privileged_critic` the critic's block ends with
+    /// it for every agent). It is the plainest task in which what an agent needs is held by
+    /// others alone: the positive control of the communication channel. false by default.
+    pub compass: bool,
     /// Extra penalty for a step in which the agent touches another agent, 1.0.
     pub collision_penalty: f32,
     /// A landmark is occupied when an agent centre is within this distance, 0.1.
@@ -104,6 +119,7 @@ impl Default for NavigationConfig {
             view_radius: None,
             blind_agents: 0,
             privileged_critic: false,
+            compass: false,
             collision_penalty: 1.0,
             occupy_radius: 0.1,
             episode_len: 50,
@@ -130,6 +146,13 @@ impl NavigationConfig {
         c.count("obs_landmarks", self.obs_landmarks, 0, MAX_OBSERVED)?;
         c.view_radius("view_radius", self.view_radius)?;
         c.count("blind_agents", self.blind_agents, 0, self.n_agents)?;
+        if self.compass && self.blind_agents == 0 {
+            return Err(c.err(
+                "compass",
+                self.compass,
+                "false unless blind_agents >= 1 (only blind agents follow the bearing)",
+            ));
+        }
         c.non_negative("collision_penalty", self.collision_penalty)?;
         c.non_negative("occupy_radius", self.occupy_radius)?;
         c.count("episode_len", self.episode_len, 1, u32::MAX as usize)?;
@@ -138,19 +161,29 @@ impl NavigationConfig {
 
     /// Observation size: own vel + pos, then rel pos + rel vel of the observed agents and
     /// landmarks, then (finite `view_radius` or blind agents only) one seen flag per slot, then
-    /// (`privileged_critic` only) the critic's landmark block.
+    /// (`compass` only) the bearing, then (`privileged_critic` only) the critic's block.
     pub fn obs_dim(&self) -> usize {
-        let slots = self.obs_agents + self.obs_landmarks;
-        4 + 4 * slots + flag_dims(self.flagged(), slots) + self.critic_only_dims()
+        self.compass_at() + self.compass_dims() + self.critic_only_dims()
     }
 
-    /// The trailing floats of an observation that only a critic reads.
+    /// The trailing floats of an observation that only a critic reads: the landmark block, and
+    /// the bearing (compass only).
     pub fn critic_only_dims(&self) -> usize {
         if self.privileged_critic {
-            2 * self.obs_landmarks
+            2 * self.obs_landmarks + self.compass_dims()
         } else {
             0
         }
+    }
+
+    /// Where the bearing goes: after the entity slots and their flags.
+    fn compass_at(&self) -> usize {
+        let slots = self.obs_agents + self.obs_landmarks;
+        4 + 4 * slots + flag_dims(self.flagged(), slots)
+    }
+
+    fn compass_dims(&self) -> usize {
+        if self.compass { 2 } else { 0 }
     }
 
     /// Whether the layout has the seen flags: some agent may have an empty slot that zeros alone
@@ -167,6 +200,8 @@ impl NavigationConfig {
 
 /// `Tally::sums` slot: contact onsets between agent pairs.
 const ONSETS: usize = 0;
+/// `Tally::sums` slot (compass only): the blind agents' speeds along the bearing, summed.
+const ALONG: usize = 1;
 
 impl Scenario for NavigationConfig {
     fn name(&self) -> &'static str {
@@ -225,8 +260,14 @@ impl Scenario for NavigationConfig {
         }
         b.n_agents = self.n_agents;
         b.n_movable = self.n_agents;
+        // Drawn after the bodies, so the other variants' games stay as they were.
+        let compass = self.compass.then(|| {
+            let (y, x) = rng.random_range(0.0..TAU).sin_cos();
+            V2::new(x, y)
+        });
         Layout {
             landmarks: self.n_agents..self.n_agents + self.n_landmarks,
+            compass,
             ..Layout::default()
         }
     }
@@ -278,32 +319,49 @@ impl Scenario for NavigationConfig {
                     V2::zeros(),
                 );
             }
+            let bearing = state.compass();
+            if let (Some(u), false) = (bearing, i >= first_blind) {
+                let at = self.compass_at();
+                row[at..at + 2].copy_from_slice(&[u.x, u.y]);
+            }
             if self.privileged_critic {
                 let at = d - self.critic_only_dims();
                 for (slot, &(_, j)) in lms.iter().take(self.obs_landmarks).enumerate() {
                     let rel = pos[l0 + j as usize] - pi;
                     row[at + 2 * slot..at + 2 * slot + 2].copy_from_slice(&[rel.x, rel.y]);
                 }
+                if let Some(u) = bearing {
+                    row[d - 2..d].copy_from_slice(&[u.x, u.y]);
+                }
             }
-            let nearest = lms.first().map_or(0.0, |e| e.0.sqrt());
             let hit = if state.touch_count(i) > 0 {
                 self.collision_penalty
             } else {
                 0.0
             };
-            out.rewards[0][i] = -nearest - hit;
+            let gain = match bearing {
+                Some(u) if i >= first_blind => vi.dot(&u),
+                _ => -lms.first().map_or(0.0, |e| e.0.sqrt()),
+            };
+            out.rewards[0][i] = gain - hit;
         }
     }
 
     fn tally_step(&self, state: &State, tally: &mut Tally) {
         tally.sums[ONSETS] += state.count_onsets(|_, _| true) as f64;
+        if let Some(u) = state.compass() {
+            let blind = &state.vel()[self.first_blind()..self.n_agents];
+            tally.sums[ALONG] += blind.iter().map(|v| v.dot(&u) as f64).sum::<f64>();
+        }
     }
 
     /// `mean_reward` (over agents and steps), `collisions` (contact onsets between agent pairs),
     /// `occupied_pct` (landmarks with an agent centre within `occupy_radius` at the end, in %);
     /// with blind agents also `blind_distance` and `scout_distance`, the mean distance from a
     /// blind agent and from a scout to its nearest landmark at the end: what the relay buys the
-    /// agents that need it, apart from those that see for themselves.
+    /// agents that need it, apart from those that see for themselves. With the compass,
+    /// `blind_speed` (the blind agents' mean speed along the bearing over agents and steps)
+    /// replaces `blind_distance`.
     fn metrics(&self, state: &State, tally: &Tally) -> Vec<(&'static str, f64)> {
         let r = self.occupy_radius;
         let occupied = state.pos()[state.landmarks()]
@@ -324,7 +382,12 @@ impl Scenario for NavigationConfig {
         ];
         if self.blind_agents > 0 {
             let (scouts, blind) = (0..self.first_blind(), self.first_blind()..self.n_agents);
-            m.push(("blind_distance", mean_nearest_landmark(state, blind)));
+            if self.compass {
+                let agent_steps = (state.t().max(1) * self.blind_agents) as f64;
+                m.push(("blind_speed", tally.sums[ALONG] / agent_steps));
+            } else {
+                m.push(("blind_distance", mean_nearest_landmark(state, blind)));
+            }
             m.push(("scout_distance", mean_nearest_landmark(state, scouts)));
         }
         m

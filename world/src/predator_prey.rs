@@ -242,6 +242,7 @@ impl Scenario for PredatorPreyConfig {
             landmarks: n..n + self.n_landmarks,
             obstacles: n..n + self.n_landmarks,
             ball: None,
+            compass: None,
         }
     }
 

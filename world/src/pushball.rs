@@ -217,6 +217,7 @@ impl Scenario for PushballConfig {
             landmarks: n + 1..n + 1,
             obstacles: n..n + 1,
             ball: Some(n),
+            compass: None,
         }
     }
 

@@ -5,7 +5,9 @@
 //!
 //! - navigation: greedy assignment of agents to landmarks (nearest free pair first, recomputed
 //!   every step), each agent driven onto its landmark by a PD controller that stops on it;
-//!   agents of landmarks closer than an agent's diameter stop side by side, not touching.
+//!   agents of landmarks closer than an agent's diameter stop side by side, not touching; in the
+//!   compass variant the blind agents run flat out along the bearing (the action corner nearest
+//!   to it).
 //! - pushball: agents go round the ball to its far side (away from the origin) and push it
 //!   towards the origin through contact, easing off as it arrives.
 //! - predator_prey: each predator chases the nearest prey; each prey flees the nearest predator
@@ -127,6 +129,13 @@ fn full(dir: V2) -> V2 {
     if m > 0.0 { dir / m } else { V2::zeros() }
 }
 
+/// The action with the most speed along the unit `u`: each axis flat out at `u`'s sign (the
+/// square's corner, `|ux| + |uy|` along `u`, beats `u` scaled to the edge), an axis that `u`
+/// does not move along at rest.
+fn along(u: V2) -> V2 {
+    u.map(|x| if x == 0.0 { 0.0 } else { x.signum() })
+}
+
 /// `v / |v|`, or zero for a zero vector.
 fn unit(v: V2) -> V2 {
     let n = v.norm();
@@ -141,19 +150,27 @@ fn flatten(actions: impl Iterator<Item = V2>) -> Vec<f32> {
 // Navigation
 
 /// Each agent PD-steers onto the landmark the greedy assignment gives it; an agent left without
-/// one (more agents than landmarks) brakes where it is.
+/// one (more agents than landmarks) brakes where it is. In the compass variant the blind agents
+/// run flat out along the bearing instead ([`along`]), and the scouts share the landmarks among
+/// themselves.
 fn navigation(c: &NavigationConfig, w: &World) -> Vec<f32> {
     let motor = Motor::new(&c.physics, c.accel, c.agent_mass);
     let (pos, vel) = (w.agent_positions(0), w.agent_velocities(0));
+    let steered = match w.compass() {
+        Some(_) => c.n_agents - c.blind_agents,
+        None => c.n_agents,
+    };
+    let (pos, vel) = (&pos[..steered], &vel[..steered]);
     let goal = greedy_assignment(pos, w.landmark_positions());
     let mut target: Vec<V2> = goal.iter().zip(pos).map(|(g, &p)| g.unwrap_or(p)).collect();
     spread(&mut target, &goal, c);
-    let act = pos
+    let steer = pos
         .iter()
         .zip(vel)
         .zip(&target)
         .map(|((&p, &v), &t)| motor.hold(p, v, t, NAV_TAU));
-    flatten(act)
+    let run = w.compass().map(along).into_iter().cycle();
+    flatten(steer.chain(run.take(c.n_agents - steered)))
 }
 
 /// Moves apart the targets of landmarks closer than an agent's diameter, so the agents on them

@@ -31,6 +31,8 @@ pub(crate) struct Layout {
     pub(crate) obstacles: Range<usize>,
     /// The entity `Entity::Ball` names, if the scenario has one.
     pub(crate) ball: Option<usize>,
+    /// Navigation's compass variant: this episode's unit bearing, which only scouts observe.
+    pub(crate) compass: Option<V2>,
 }
 
 /// Contact bookkeeping of one state: pairs of agents in soft-contact range and touching pairs.
@@ -235,6 +237,10 @@ impl State {
 
     pub(crate) fn ball(&self) -> Option<usize> {
         self.layout.ball
+    }
+
+    pub(crate) fn compass(&self) -> Option<V2> {
+        self.layout.compass
     }
 
     /// Neighbour grid of a team's agents (indices within the team).

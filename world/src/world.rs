@@ -224,6 +224,11 @@ impl World {
         Some((self.state.pos()[b], self.state.vel()[b]))
     }
 
+    /// This episode's compass bearing (navigation's compass variant only), a unit vector.
+    pub fn compass(&self) -> Option<V2> {
+        self.state.compass()
+    }
+
     /// Positions and radii of every body now, for drawing elsewhere.
     pub fn scene(&self) -> Scene {
         let names: Vec<String> = self.teams.iter().map(|t| t.name.clone()).collect();
