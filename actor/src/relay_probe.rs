@@ -138,6 +138,12 @@ pub fn relay_probe(
             scenario.name()
         );
     };
+    if nav.compass {
+        bail!(
+            "the relay probe learns directions to landmarks, and the compass's blind agents follow \
+             a bearing instead: use --critic-aim, which measures them against it"
+        );
+    }
     // The agents from this index on observe no landmark.
     let first_blind = nav.n_agents - nav.blind_agents;
     let (template, method, critic, trained) = {

@@ -180,3 +180,24 @@ fn pushball_aims_at_the_scripted_action() {
     assert!((up.sighted.grad_cos + down.sighted.grad_cos).abs() < 1e-9);
     assert!(up.sighted.grad_cos != 0.0 && up.sighted.grad_cos.abs() <= 1.0);
 }
+
+/// The compass's blind agents have no landmark to aim at: navigation is measured against the
+/// scripted action there, which runs them along the bearing.
+#[test]
+fn the_compass_aims_at_the_scripted_action() {
+    let mut s = ScenarioConfig::navigation(4, 4);
+    assert_eq!(Towards::of(&s), Towards::NearestLandmark);
+    if let ScenarioConfig::Navigation(c) = &mut s {
+        (c.blind_agents, c.compass) = (2, true);
+    }
+    assert_eq!(Towards::of(&s), Towards::ScriptedAction);
+    let w = VecWorld::new(&s, 1, 7).unwrap();
+    let u = w.env(0).compass().unwrap();
+    for d in &scripted_directions(&w, 0)[2..] {
+        let d = d.expect("the script runs every blind agent");
+        assert!(
+            d[0] * u.x + d[1] * u.y > 0.7,
+            "{d:?} against the bearing {u}"
+        );
+    }
+}

@@ -138,7 +138,7 @@ fn without_groups_the_channel_probe_is_the_cut_one() {
 }
 
 #[test]
-fn the_probe_needs_navigation() {
+fn the_probe_needs_navigation_with_landmarks_to_point_at() {
     let dev = atoc_model::cpu_device().autodiff();
     let pushball = ScenarioConfig::pushball(4);
     let e = relay_probe(
@@ -152,4 +152,20 @@ fn the_probe_needs_navigation() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("navigation"), "{e}");
+    // The compass's blind agents have no landmark to point at: refused, naming the measure to use.
+    let mut compass = scenario(3);
+    if let ScenarioConfig::Navigation(c) = &mut compass {
+        c.compass = true;
+    }
+    let e = relay_probe(
+        &compass,
+        &|| policies(&compass, Method::Ddpg),
+        ActorSettings::default(),
+        1,
+        5,
+        budget(),
+        atoc_model::cpu_device().autodiff(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("--critic-aim"), "{e}");
 }
