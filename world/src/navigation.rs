@@ -275,7 +275,7 @@ impl Scenario for NavigationConfig {
     fn observe_and_reward(&self, state: &State, out: &mut Outputs) {
         let (d, k) = (self.obs_dim(), self.obs_agents);
         let (seen_d2, flagged) = (max_d2(self.view_radius), self.flagged());
-        let first_blind = self.first_blind();
+        let (first_blind, bearing) = (self.first_blind(), state.compass());
         // Flags (finite radius or blind agents only) follow the agent and landmark blocks.
         let flags = 4 + 4 * (k + self.obs_landmarks);
         let l0 = state.landmarks().start;
@@ -319,7 +319,6 @@ impl Scenario for NavigationConfig {
                     V2::zeros(),
                 );
             }
-            let bearing = state.compass();
             if let (Some(u), false) = (bearing, i >= first_blind) {
                 let at = self.compass_at();
                 row[at..at + 2].copy_from_slice(&[u.x, u.y]);
