@@ -2,6 +2,7 @@
 //! groups, channel, OU noise), publishing experience and ΔQ over Zenoh and following the
 //! learner's weights. Also the deterministic test games behind `atoc eval`.
 
+pub mod comm_roles;
 pub mod core;
 pub mod critic_aim;
 pub mod eval;

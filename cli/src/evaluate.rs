@@ -60,6 +60,13 @@ pub struct EvalArgs {
     /// (docs/results.md, "When communication is needed").
     #[arg(long)]
     pub critic_aim: bool,
+    /// Also measure who communicates (ATOC): for sighted and blind agents apart (navigation's
+    /// relay and compass variants), the mean attention probability, the share of grouping steps
+    /// at which each initiates (p >= the threshold), the share of steps spent in a group, and
+    /// the share in a group with a sighted agent besides itself (what feeds a blind agent). With
+    /// --threshold it shows which messages a higher threshold keeps.
+    #[arg(long)]
+    pub comm_by_role: bool,
     /// Also run the relay probe (navigation): fresh networks of the policy's sizes are trained
     /// on the states and groups of this policy's games (100 other games), through the channel
     /// and with it cut, to point every agent at its nearest landmark (supervised) and, for a
@@ -206,13 +213,13 @@ pub fn run(a: EvalArgs) -> Result<()> {
         "--probe-steps {} is invalid: must be in 1..=1000000",
         a.probe_steps
     );
-    if a.channel_use || a.critic_aim || a.relay_probe {
+    if a.channel_use || a.critic_aim || a.comm_by_role || a.relay_probe {
         let dir = ckpt
             .as_deref()
             .filter(|_| a.policy == PolicyKind::Trained)
             .context(
-                "--channel-use, --critic-aim and --relay-probe measure a trained policy: they \
-                 need --checkpoint",
+                "--channel-use, --critic-aim, --comm-by-role and --relay-probe measure a trained \
+                 policy: they need --checkpoint",
             )?;
         // Gradients with respect to inputs need an autodiff device.
         let dev = atoc_model::cpu_device().autodiff();
@@ -225,6 +232,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
         if a.critic_aim {
             let aim = probes::critic_aim(&a, &cfg, policies()?, &dev)?;
             json.insert("critic_aim".into(), aim);
+        }
+        if a.comm_by_role {
+            let roles = probes::comm_roles(&a, &cfg, policies()?, &dev)?;
+            json.insert("comm_by_role".into(), roles);
         }
         if a.relay_probe {
             let probe = probes::relay_probe(&a, &cfg, &policies, &dev)?;
@@ -509,6 +520,7 @@ mod tests {
             against: None,
             channel_use: false,
             critic_aim: false,
+            comm_by_role: false,
             relay_probe: false,
             probe_games: 100,
             probe_steps: 3000,

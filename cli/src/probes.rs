@@ -1,6 +1,7 @@
 //! `atoc eval`'s measurements of a trained policy beyond its scores, each printed and returned
 //! as JSON: `--channel-use` (how much the actor uses the channel's message), `--critic-aim`
-//! (where the critic's gradient points each agent) and `--relay-probe` (whether fresh networks
+//! (where the critic's gradient points each agent), `--comm-by-role` (which agents initiate and
+//! which are in groups) and `--relay-probe` (whether fresh networks
 //! can learn to point blind agents at their landmarks through the channel, taught by the
 //! directions themselves or by the run's critic held fixed).
 
@@ -8,6 +9,7 @@ use anyhow::Result;
 use burn::tensor::Device;
 
 use atoc_actor::TeamPolicy;
+use atoc_actor::comm_roles::RoleComm;
 use atoc_actor::critic_aim::{Aim, Towards};
 use atoc_actor::relay_probe::{Cosines, Fit, ProbeBudget, Taught};
 use atoc_cli::config::RunConfig;
@@ -115,6 +117,63 @@ pub fn critic_aim(
         "at_landmark": atoc_actor::critic_aim::AT_LANDMARK,
         "sighted": json(&aim.sighted),
         "blind": json(&aim.blind),
+    }))
+}
+
+/// [`atoc_actor::comm_roles::comm_roles`] on the test games.
+pub fn comm_roles(
+    a: &EvalArgs,
+    cfg: &RunConfig,
+    policies: Vec<TeamPolicy>,
+    dev: &Device,
+) -> Result<serde_json::Value> {
+    let r = atoc_actor::comm_roles::comm_roles(
+        &cfg.scenario,
+        policies,
+        cfg.actor.clone(),
+        a.episodes,
+        a.eval_seed,
+        dev.clone(),
+    )?;
+    println!(
+        "who communicates (first team; threshold {}):",
+        r.threshold
+    );
+    println!(
+        "  {:<8} {:>8} {:>8} {:>10} {:>10} {:>9} {:>13}",
+        "agents", "steps", "mean p", "initiates", "at step 0", "grouped", "with sighted"
+    );
+    let row = |name: &str, x: &RoleComm| {
+        println!(
+            "  {name:<8} {:>8} {:>8.3} {:>9.1}% {:>9.1}% {:>8.1}% {:>12.1}%",
+            x.agent_steps,
+            x.mean_p,
+            100.0 * x.initiates,
+            100.0 * x.initiates_at_start,
+            100.0 * x.grouped,
+            100.0 * x.with_sighted
+        )
+    };
+    let blind = r.blind.agent_steps > 0;
+    row(if blind { "sighted" } else { "all" }, &r.sighted);
+    if blind {
+        row("blind", &r.blind);
+    }
+    let json = |x: &RoleComm| {
+        serde_json::json!({
+            "agent_steps": x.agent_steps,
+            "decisions": x.decisions,
+            "mean_p": x.mean_p,
+            "initiates": x.initiates,
+            "initiates_at_start": x.initiates_at_start,
+            "grouped": x.grouped,
+            "with_sighted": x.with_sighted,
+        })
+    };
+    Ok(serde_json::json!({
+        "threshold": r.threshold,
+        "sighted": json(&r.sighted),
+        "blind": json(&r.blind),
     }))
 }
 
