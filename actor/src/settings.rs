@@ -14,6 +14,11 @@ pub enum InitiatorRule {
     /// Training draws Bernoulli(p), evaluation still thresholds: the two disagree whenever p sits
     /// near the threshold (kept to compare against, not as a default).
     Bernoulli,
+    /// Every agent initiates in training, evaluation thresholds. The attention then learns from
+    /// the ΔQ of every group the agents could form, not only of those its own `p` already chose
+    /// (whose labels say little about the groups it leaves out): on the compass this is what
+    /// made a threshold at test save messages reliably (docs/results.md, "The compass").
+    Everyone,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -118,7 +123,7 @@ impl ActorSettings {
 impl ActorSettings {
     /// Which agents initiate, given their attention probabilities: `p >= threshold`, the same in
     /// training and evaluation; in training each decision is flipped with `flip_prob` (or, with
-    /// the `bernoulli` rule, drawn from Bernoulli(p)).
+    /// the `bernoulli` rule, drawn from Bernoulli(p); with `everyone`, all initiate).
     pub fn initiators(&self, probs: &[f32], training: bool, rng: &mut impl Rng) -> Vec<bool> {
         match (training, self.initiator_rule) {
             (false, _) => probs.iter().map(|&p| p >= self.threshold).collect(),
@@ -129,6 +134,7 @@ impl ActorSettings {
             (true, InitiatorRule::Bernoulli) => {
                 probs.iter().map(|&p| rng.random::<f32>() < p).collect()
             }
+            (true, InitiatorRule::Everyone) => vec![true; probs.len()],
         }
     }
 }
@@ -216,5 +222,19 @@ mod tests {
             (4_100..=4_700).contains(&on),
             "bernoulli(0.44) gave {on} of 10000"
         );
+    }
+
+    #[test]
+    fn everyone_initiates_in_training_and_the_threshold_decides_at_test() {
+        let s = ActorSettings {
+            initiator_rule: InitiatorRule::Everyone,
+            threshold: 0.75,
+            ..Default::default()
+        };
+        let probs: Vec<f32> = (0..100).map(|i| i as f32 / 100.0).collect();
+        assert!(s.initiators(&probs, true, &mut rng()).iter().all(|&i| i));
+        let at_test = s.initiators(&probs, false, &mut rng());
+        assert_eq!(at_test.iter().filter(|&&i| i).count(), 25);
+        assert!(at_test[75] && !at_test[74]);
     }
 }
