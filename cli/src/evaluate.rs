@@ -12,7 +12,7 @@ use atoc_actor::eval::{Baseline, MetricStats, paired_differences, play, play_bas
 use atoc_actor::rollout::FinishedEpisode;
 use atoc_model::ChannelInput;
 
-use crate::probes;
+use crate::{probes, threshold_sweep};
 use atoc_cli::config::{ConfigArgs, RunConfig};
 use atoc_cli::policies::{load_policies, load_team, resolve_checkpoint, run_config_of};
 
@@ -92,6 +92,16 @@ pub struct EvalArgs {
     /// run too.
     #[arg(long, value_name = "T")]
     pub threshold: Option<f32>,
+    /// Also play the same games at each of these attention thresholds (ATOC), comma-separated
+    /// in [0, 1], e.g. `0,0.25,0.5,0.75,1`: each one's comm rate and metrics, and their paired
+    /// difference from the table's threshold (the run's own, or --threshold).
+    #[arg(
+        long,
+        value_name = "T,T,...",
+        value_delimiter = ',',
+        conflicts_with = "no_comm"
+    )]
+    pub sweep_thresholds: Vec<f32>,
     /// Seed of the test worlds (the same seed gives the same games for every policy).
     #[arg(long, default_value_t = 1000)]
     pub eval_seed: u64,
@@ -165,6 +175,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
         );
     }
     let cfg = eval_config(&a, ckpt.as_deref())?;
+    threshold_sweep::validate(&a, &cfg)?;
     let episodes = games(&a, &cfg, ckpt.as_deref(), &a.teams, !a.no_comm)?;
     let table = summarise(&episodes);
     print_table(&cfg, &a, ckpt.as_deref(), &table);
@@ -202,6 +213,10 @@ pub fn run(a: EvalArgs) -> Result<()> {
                 .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
                 .collect(),
         );
+    }
+    if !a.sweep_thresholds.is_empty() {
+        let sweep = threshold_sweep::sweep(&a, &cfg, ckpt.as_deref(), &episodes)?;
+        json.insert("threshold_sweep".into(), sweep);
     }
     anyhow::ensure!(
         (1..=10_000).contains(&a.probe_games),
@@ -272,7 +287,7 @@ fn eval_config(a: &EvalArgs, ckpt: Option<&Path>) -> Result<RunConfig> {
 
 /// The test games of `a.policy`, the same worlds (`--eval-seed`) whatever plays them; a trained
 /// policy's teams come from `ckpt` except those that `teams` names.
-fn games(
+pub(crate) fn games(
     a: &EvalArgs,
     cfg: &RunConfig,
     ckpt: Option<&Path>,
@@ -521,6 +536,7 @@ mod tests {
             channel_use: false,
             critic_aim: false,
             comm_by_role: false,
+            sweep_thresholds: Vec::new(),
             relay_probe: false,
             probe_games: 100,
             probe_steps: 3000,
@@ -764,5 +780,41 @@ mod tests {
             aim["sighted"]["grad_cos"].as_f64().unwrap().abs() <= 1.0,
             "{aim}"
         );
+    }
+
+    /// `--sweep-thresholds` plays each threshold: at 0 every agent initiates (comm rate 1 in
+    /// these groups of 4 with unlimited view), at the table's own threshold the difference is 0
+    /// exactly (the same games and decisions); bad thresholds and methods are refused by name.
+    #[test]
+    fn threshold_sweep_plays_each_threshold_against_the_tables() {
+        let tmp = tempfile::tempdir().unwrap();
+        let (run_dir, json) = (tmp.path().join("pp"), tmp.path().join("sweep.json"));
+        write_run(&run_dir, &config(Method::Atoc, 4));
+        let mut a = args(&run_dir, &[], &json);
+        (a.paired, a.threshold, a.sweep_thresholds) = (false, Some(0.5), vec![0.0, 0.5, 1.0]);
+        run(a).unwrap();
+        let t: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let s = &t["threshold_sweep"];
+        assert_eq!(s["0"]["comm_rate"]["mean"], 1.0, "{s}");
+        let own = &s["0.5"]["paired_difference_from_own"]["return"];
+        assert_eq!(
+            (own["mean"].as_f64(), own["ci95"].as_f64()),
+            (Some(0.0), Some(0.0)),
+            "{s}"
+        );
+        assert_eq!(s["0.5"]["return"], t["return"], "{s}");
+        assert!(s["1"]["comm_rate"]["mean"].as_f64().unwrap() <= 1.0, "{s}");
+
+        let mut a = args(&run_dir, &[], &json);
+        (a.paired, a.sweep_thresholds) = (false, vec![0.5, 1.5]);
+        let e = format!("{:#}", run(a).unwrap_err());
+        assert!(e.contains("1.5") && e.contains("[0, 1]"), "{e}");
+        let ddpg = tmp.path().join("ddpg");
+        write_run(&ddpg, &config(Method::Ddpg, 4));
+        let mut a = args(&ddpg, &[], &json);
+        (a.paired, a.sweep_thresholds) = (false, vec![0.5]);
+        let e = format!("{:#}", run(a).unwrap_err());
+        assert!(e.contains("ddpg") && e.contains("ATOC"), "{e}");
     }
 }

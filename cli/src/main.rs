@@ -8,6 +8,7 @@ mod probes;
 mod render;
 mod signals;
 mod supervise;
+mod threshold_sweep;
 mod train;
 mod watch;
 
