@@ -34,6 +34,8 @@ pub struct RoleComm {
     pub grouped: f64,
     /// Share of agent-steps in a group with at least one sighted agent besides itself.
     pub with_sighted: f64,
+    /// The same share at step 0, where a blind agent must first learn the bearing.
+    pub with_sighted_at_start: f64,
 }
 
 /// The sighted agents' shares and the blind ones' (empty without blind agents; outside
@@ -55,6 +57,8 @@ struct Sums {
     initiates_at_start: usize,
     grouped: usize,
     with_sighted: usize,
+    start_steps: usize,
+    with_sighted_at_start: usize,
 }
 
 impl Sums {
@@ -68,6 +72,7 @@ impl Sums {
             initiates_at_start: per(self.initiates_at_start as f64, self.starts),
             grouped: per(self.grouped as f64, self.steps),
             with_sighted: per(self.with_sighted as f64, self.steps),
+            with_sighted_at_start: per(self.with_sighted_at_start as f64, self.start_steps),
         }
     }
 }
@@ -130,6 +135,10 @@ pub fn comm_roles(
                 }
                 s.grouped += usize::from(grouped);
                 s.with_sighted += usize::from(fed);
+                if t == 0 {
+                    s.start_steps += 1;
+                    s.with_sighted_at_start += usize::from(fed);
+                }
             }
         }
         done += out.finished.len();

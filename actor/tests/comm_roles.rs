@@ -74,7 +74,11 @@ fn everyone_initiates_below_p_and_nobody_above_it() {
     }
     // Groups of 4 among 8 agents, half of them sighted: most hold a sighted agent, none is
     // counted for a blind agent more often than it is grouped.
-    assert!(on.blind.with_sighted > 0.0 && on.blind.with_sighted <= 1.0, "{on:?}");
+    assert!(
+        on.blind.with_sighted > 0.0 && on.blind.with_sighted <= 1.0,
+        "{on:?}"
+    );
+    assert!(on.blind.with_sighted_at_start > 0.0, "{on:?}");
     let off = roles(Method::Atoc, 2.0, 0.9);
     for r in [off.sighted, off.blind] {
         assert!((r.mean_p - p).abs() < 1e-5, "{off:?}");
@@ -83,6 +87,7 @@ fn everyone_initiates_below_p_and_nobody_above_it() {
             (0.0, 0.0, 0.0, 0.0),
             "{off:?}"
         );
+        assert_eq!(r.with_sighted_at_start, 0.0, "{off:?}");
     }
 }
 

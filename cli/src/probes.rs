@@ -135,23 +135,28 @@ pub fn comm_roles(
         a.eval_seed,
         dev.clone(),
     )?;
+    println!("who communicates (first team; threshold {}):", r.threshold);
     println!(
-        "who communicates (first team; threshold {}):",
-        r.threshold
-    );
-    println!(
-        "  {:<8} {:>8} {:>8} {:>10} {:>10} {:>9} {:>13}",
-        "agents", "steps", "mean p", "initiates", "at step 0", "grouped", "with sighted"
+        "  {:<8} {:>8} {:>8} {:>10} {:>10} {:>9} {:>13} {:>10}",
+        "agents",
+        "steps",
+        "mean p",
+        "initiates",
+        "at step 0",
+        "grouped",
+        "with sighted",
+        "at step 0"
     );
     let row = |name: &str, x: &RoleComm| {
         println!(
-            "  {name:<8} {:>8} {:>8.3} {:>9.1}% {:>9.1}% {:>8.1}% {:>12.1}%",
+            "  {name:<8} {:>8} {:>8.3} {:>9.1}% {:>9.1}% {:>8.1}% {:>12.1}% {:>9.1}%",
             x.agent_steps,
             x.mean_p,
             100.0 * x.initiates,
             100.0 * x.initiates_at_start,
             100.0 * x.grouped,
-            100.0 * x.with_sighted
+            100.0 * x.with_sighted,
+            100.0 * x.with_sighted_at_start
         )
     };
     let blind = r.blind.agent_steps > 0;
@@ -168,6 +173,7 @@ pub fn comm_roles(
             "initiates_at_start": x.initiates_at_start,
             "grouped": x.grouped,
             "with_sighted": x.with_sighted,
+            "with_sighted_at_start": x.with_sighted_at_start,
         })
     };
     Ok(serde_json::json!({
