@@ -16,8 +16,8 @@ pub enum InitiatorRule {
     Bernoulli,
     /// Every agent initiates in training, evaluation thresholds. The attention then learns from
     /// the ΔQ of every group the agents could form, not only of those its own `p` already chose
-    /// (whose labels say little about the groups it leaves out): on the compass this is what
-    /// made a threshold at test save messages reliably (docs/results.md, "The compass").
+    /// (whose labels say little about the groups it leaves out): on the compass it ranked
+    /// messages better in every seed (docs/results.md, "When to talk"). Not the paper's.
     Everyone,
 }
 
