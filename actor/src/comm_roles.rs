@@ -62,6 +62,27 @@ struct Sums {
 }
 
 impl Sums {
+    /// One agent-step: its attention decision `(p, initiates)` at a grouping step, whether it
+    /// is in a group, and whether one of its groups holds a sighted agent besides itself.
+    fn add(&mut self, at_start: bool, decision: Option<(f32, bool)>, grouped: bool, fed: bool) {
+        if let Some((p, initiates)) = decision {
+            self.decisions += 1;
+            self.p += f64::from(p);
+            self.initiates += usize::from(initiates);
+            if at_start {
+                self.starts += 1;
+                self.initiates_at_start += usize::from(initiates);
+            }
+        }
+        self.steps += 1;
+        self.grouped += usize::from(grouped);
+        self.with_sighted += usize::from(fed);
+        if at_start {
+            self.start_steps += 1;
+            self.with_sighted_at_start += usize::from(fed);
+        }
+    }
+
     fn mean(&self) -> RoleComm {
         let per = |x: f64, n: usize| if n == 0 { 0.0 } else { x / n as f64 };
         RoleComm {
@@ -115,30 +136,11 @@ pub fn comm_roles(
                 continue;
             };
             let p = r.attention(0, env);
+            let decides = regrouped && p.len() == n;
             for i in 0..n {
-                let s = &mut sums[usize::from(i >= first_blind)];
-                if regrouped && p.len() == n {
-                    s.decisions += 1;
-                    s.p += f64::from(p[i]);
-                    s.initiates += usize::from(p[i] >= threshold);
-                    if t == 0 {
-                        s.starts += 1;
-                        s.initiates_at_start += usize::from(p[i] >= threshold);
-                    }
-                }
-                s.steps += 1;
-                let mine = groups.iter().filter(|g| g.members.contains(&i));
-                let (mut grouped, mut fed) = (false, false);
-                for g in mine {
-                    grouped = true;
-                    fed |= g.members.iter().any(|&m| m != i && m < first_blind);
-                }
-                s.grouped += usize::from(grouped);
-                s.with_sighted += usize::from(fed);
-                if t == 0 {
-                    s.start_steps += 1;
-                    s.with_sighted_at_start += usize::from(fed);
-                }
+                let decision = decides.then(|| (p[i], p[i] >= threshold));
+                let (grouped, fed) = membership(&groups, i, first_blind);
+                sums[usize::from(i >= first_blind)].add(t == 0, decision, grouped, fed);
             }
         }
         done += out.finished.len();
@@ -147,5 +149,17 @@ pub fn comm_roles(
         threshold,
         sighted: sums[0].mean(),
         blind: sums[1].mean(),
+    })
+}
+
+/// Whether agent `i` is in one of `groups`, and whether one of them holds a sighted agent
+/// (index below `first_blind`) besides `i`.
+fn membership(groups: &[Group], i: usize, first_blind: usize) -> (bool, bool) {
+    let mine = groups.iter().filter(|g| g.members.contains(&i));
+    mine.fold((false, false), |(_, fed), g| {
+        (
+            true,
+            fed || g.members.iter().any(|&m| m != i && m < first_blind),
+        )
     })
 }
