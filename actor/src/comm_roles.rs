@@ -11,7 +11,7 @@ use burn::tensor::Device;
 use atoc_model::Group;
 use atoc_world::ScenarioConfig;
 
-use crate::eval::test_rollout;
+use crate::eval::{first_blind, test_rollout};
 use crate::rollout::{Mode, TeamPolicy};
 use crate::settings::ActorSettings;
 
@@ -109,10 +109,7 @@ pub fn comm_roles(
     seed: u64,
     dev: Device,
 ) -> Result<CommRoles> {
-    let first_blind = match scenario {
-        ScenarioConfig::Navigation(nav) => nav.n_agents - nav.blind_agents,
-        _ => usize::MAX,
-    };
+    let first_blind = first_blind(scenario);
     let (threshold, period) = (settings.threshold, settings.comm_period);
     let mut r = test_rollout(scenario, policies, true, settings, episodes, seed, dev)?;
     let n = r.world.teams()[0].n_agents;

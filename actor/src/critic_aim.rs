@@ -21,7 +21,7 @@ use burn::tensor::Device;
 use atoc_model::{tensor2, to_vec};
 use atoc_world::{ScenarioConfig, VecWorld, scripted};
 
-use crate::eval::test_rollout;
+use crate::eval::{first_blind, test_rollout};
 use crate::rollout::{Mode, TeamEnvStep, TeamPolicy, stacked_neighbourhood};
 use crate::settings::ActorSettings;
 
@@ -97,11 +97,7 @@ pub fn critic_aim(
     dev: Device,
 ) -> Result<CriticAim> {
     let towards = Towards::of(scenario);
-    // Only navigation's relay variant has blind agents (those from this index on).
-    let first_blind = match scenario {
-        ScenarioConfig::Navigation(nav) => nav.n_agents - nav.blind_agents,
-        _ => usize::MAX,
-    };
+    let first_blind = first_blind(scenario);
     let mut r = test_rollout(
         scenario,
         policies,

@@ -102,6 +102,15 @@ pub(crate) fn test_rollout(
     Rollout::new(scenario, policies, comm, settings, seed, dev)
 }
 
+/// The first blind agent's index in `scenario`'s first team: navigation's relay and compass
+/// variants make the last `blind_agents` agents blind; elsewhere nobody is (`usize::MAX`).
+pub fn first_blind(scenario: &ScenarioConfig) -> usize {
+    match scenario {
+        ScenarioConfig::Navigation(nav) => nav.n_agents - nav.blind_agents,
+        _ => usize::MAX,
+    }
+}
+
 /// `g` with every member moved by `offset` rows (one env's group in a stack of envs).
 pub(crate) fn shifted(g: &Group, offset: usize) -> Group {
     Group::from_members(g.members.iter().map(|m| m + offset).collect())
