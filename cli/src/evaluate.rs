@@ -179,10 +179,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     let episodes = games(&a, &cfg, ckpt.as_deref(), &a.teams, !a.no_comm)?;
     let table = summarise(&episodes);
     print_table(&cfg, &a, ckpt.as_deref(), &table);
-    let mut json: serde_json::Map<String, serde_json::Value> = table
-        .iter()
-        .map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std})))
-        .collect();
+    let mut json = table_json(&table);
     let other = if a.paired {
         Some((
             "communication off",
@@ -207,12 +204,7 @@ pub fn run(a: EvalArgs) -> Result<()> {
     if let Some((label, b)) = other {
         let diff = paired_differences(&episodes, &b);
         print_paired(label, &diff);
-        json.insert(
-            "paired_difference".into(),
-            diff.iter()
-                .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
-                .collect(),
-        );
+        json.insert("paired_difference".into(), paired_json(&diff));
     }
     if !a.sweep_thresholds.is_empty() {
         let sweep = threshold_sweep::sweep(&a, &cfg, ckpt.as_deref(), &episodes)?;
@@ -321,6 +313,26 @@ pub(crate) fn games(
             )
         }
     }
+}
+
+/// Each metric's `{"mean", "std"}`, as `--json` writes the table.
+pub(crate) fn table_json(
+    table: &std::collections::BTreeMap<String, MetricStats>,
+) -> serde_json::Map<String, serde_json::Value> {
+    table
+        .iter()
+        .map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std})))
+        .collect()
+}
+
+/// Each metric's paired difference as `{"mean", "ci95"}`.
+pub(crate) fn paired_json(
+    diff: &std::collections::BTreeMap<String, (f64, f64)>,
+) -> serde_json::Value {
+    diff.iter()
+        .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
+        .collect::<serde_json::Map<_, _>>()
+        .into()
 }
 
 fn print_paired(label: &str, diff: &std::collections::BTreeMap<String, (f64, f64)>) {

@@ -12,7 +12,7 @@ use atoc_actor::eval::{paired_differences, summarise};
 use atoc_actor::rollout::FinishedEpisode;
 use atoc_cli::config::RunConfig;
 
-use crate::evaluate::{EvalArgs, PolicyKind, games};
+use crate::evaluate::{EvalArgs, PolicyKind, games, paired_json, table_json};
 
 /// Checks `--sweep-thresholds` before any game is played.
 pub fn validate(a: &EvalArgs, cfg: &RunConfig) -> Result<()> {
@@ -88,15 +88,7 @@ fn row_json(
     summary: &BTreeMap<String, atoc_actor::eval::MetricStats>,
     diff: &BTreeMap<String, (f64, f64)>,
 ) -> serde_json::Value {
-    let mut row: serde_json::Map<String, serde_json::Value> = summary
-        .iter()
-        .map(|(k, s)| (k.clone(), serde_json::json!({"mean": s.mean, "std": s.std})))
-        .collect();
-    row.insert(
-        "paired_difference_from_own".into(),
-        diff.iter()
-            .map(|(k, (m, h))| (k.clone(), serde_json::json!({"mean": m, "ci95": h})))
-            .collect(),
-    );
+    let mut row = table_json(summary);
+    row.insert("paired_difference_from_own".into(), paired_json(diff));
     row.into()
 }
